@@ -8,6 +8,7 @@ import pytest
 
 import cdeform_env
 from cdeform_env import load_scenario
+from cdeform_env.flight.env.events import EVENT_CODES, NO_EVENT, NO_OTHER
 
 PAIR = load_scenario(
     {
@@ -21,8 +22,11 @@ PAIR = load_scenario(
 )
 
 
-#: motor-level actions on the idealised world: the rpm hover action holds a drone exactly
-RPM = {"action_type": "rpm", "profile": "ideal"}
+#: motor-level actions on the idealised world: the rpm hover action holds a drone exactly;
+#: ended drones leave env.agents at once (PettingZoo's convention; test_env_ended_agents.py
+#: covers the other modes)
+RPM = {"action_type": "rpm", "profile": "ideal", "ended_agents": "remove"}
+COLLISION, CRASH = EVENT_CODES["collision"], EVENT_CODES["crash"]
 
 
 def _run(env, actions_of, max_steps: int = 60):
@@ -43,9 +47,9 @@ def test_collision_ends_both_and_parks_them() -> None:
     p.resetBaseVelocity(w.body_ids[1], [-2.0, 0, 0], [0, 0, 0], w.client_id)
     term, trunc, infos = _run(env, lambda a: env.hover_action)
     assert term == {"cf1": True, "cf2": True, "cf3": False}
-    assert infos["cf1"]["event"] == "collision" and infos["cf1"]["other"] == "cf2"
-    assert infos["cf2"]["event"] == "collision" and infos["cf2"]["other"] == "cf1"
-    assert infos["cf3"]["event"] is None
+    assert infos["cf1"]["event"] == COLLISION and infos["cf1"]["other"] == 1  # cf2
+    assert infos["cf2"]["event"] == COLLISION and infos["cf2"]["other"] == 0  # cf1
+    assert infos["cf3"]["event"] == NO_EVENT and infos["cf3"]["other"] == NO_OTHER
     assert infos["cf1"]["nearest_distance"] < 0.2
     assert env.agents == ["cf3"]
     snap = env.snapshot()
@@ -71,7 +75,7 @@ def test_motors_off_crashes_into_the_ground() -> None:
     off = np.full(4, -1.0)
     term, _, infos = _run(env, lambda a: off if a == "cf2" else env.hover_action)
     assert term == {"cf1": False, "cf2": True, "cf3": False}
-    assert infos["cf2"]["event"] == "crash" and infos["cf2"]["other"] is None
+    assert infos["cf2"]["event"] == CRASH and infos["cf2"]["other"] == NO_OTHER
     assert infos["cf2"]["position"][2] < 0.05
     assert 0.4 < env.t < 0.6  # free fall from 1 m: 0.45 s
     assert env.agents == ["cf1", "cf3"]
@@ -93,7 +97,7 @@ def test_tilt_and_out_of_arena() -> None:
         seen.update({a: infos[a]["event"] for a in term if term[a]})
         if len(seen) == 2:
             break
-    assert seen == {"cf1": "tilt", "cf2": "out_of_arena"}
+    assert seen == {"cf1": EVENT_CODES["tilt"], "cf2": EVENT_CODES["out_of_arena"]}
     assert env.agents == ["cf3"]
     env.close()
 
@@ -114,7 +118,7 @@ def test_crash_penalty_in_reward() -> None:
 
 @pytest.mark.parametrize("mode", ["velocity", "setpoint"])
 def test_onboard_levels_drive_two_drones_into_each_other(mode: str) -> None:
-    env = cdeform_env.make_env(PAIR, action_type=mode)
+    env = cdeform_env.make_env(PAIR, action_type=mode, ended_agents="remove")
     env.reset(seed=0)
     if mode == "velocity":
         push = {"cf1": np.array([1.0, 0, 0]), "cf2": np.array([-1.0, 0, 0])}
@@ -125,5 +129,5 @@ def test_onboard_levels_drive_two_drones_into_each_other(mode: str) -> None:
         rest = np.array([1.0, 2.0, 1.0, 0, 0, 0, 0, 0, 0, 0])
     term, _, infos = _run(env, lambda a: push.get(a, rest), max_steps=100)
     assert term["cf1"] and term["cf2"] and not term["cf3"]
-    assert {infos["cf1"]["other"], infos["cf2"]["other"]} == {"cf1", "cf2"}
+    assert {infos["cf1"]["other"], infos["cf2"]["other"]} == {0, 1}
     env.close()

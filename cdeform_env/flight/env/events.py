@@ -4,15 +4,34 @@ Kinds, in order of precedence: ``"collision"`` (PyBullet contact between two liv
 end, each naming the other), ``"crash"`` (contact with the ground, or a non-finite state),
 ``"tilt"`` (body z axis more than ``max_tilt`` from vertical), ``"out_of_arena"`` (centre outside
 the scenario's arena box, if it has one).
+
+``infos[agent]`` carries the kind as an integer code (``EVENT_CODES``; every info value is a
+number or an array, as TorchRL, RLlib and SuperSuit need) and the other drone of a collision as
+its index in ``possible_agents`` (``NO_OTHER`` = -1 otherwise):
+
+====  ================
+code  kind
+====  ================
+0     none (still flying)
+1     ``collision``
+2     ``crash``
+3     ``tilt``
+4     ``out_of_arena``
+====  ================
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["EVENT_KINDS", "arena_box", "detect_events"]
+__all__ = ["EVENT_CODES", "EVENT_KINDS", "NO_EVENT", "NO_OTHER", "arena_box", "detect_events"]
 
 EVENT_KINDS = ("collision", "crash", "tilt", "out_of_arena")
+#: ``infos[agent]["event"]``: 0 while flying, else the code of the kind that ended the agent.
+NO_EVENT = 0
+EVENT_CODES = {kind: code for code, kind in enumerate(EVENT_KINDS, start=1)}
+#: ``infos[agent]["other"]`` when there is no other drone (anything but a collision).
+NO_OTHER = -1
 
 
 def detect_events(

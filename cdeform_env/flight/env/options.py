@@ -25,6 +25,7 @@ from cdeform_env.flight.wind import WindConfig, parse_wind
 
 __all__ = [
     "ACTION_TYPES",
+    "ENDED_AGENTS",
     "ONBOARD_CONTROLLERS",
     "POSITIONING_KINDS",
     "PROFILES",
@@ -34,6 +35,8 @@ __all__ = [
 ]
 
 REFERENCE_MODES = ("global", "leaders")
+#: What happens to an agent whose episode ended (EnvOptions.ended_agents).
+ENDED_AGENTS = ("freeze", "remove", "end_team")
 RENDER_MODES = ("rgb_array", "human")
 #: Tilt beyond which a drone counts as crashed (rad). ASSUMPTION: a Crazyflie's firmware
 #: declares itself tumbled at roughly this tilt; recovering from more is unrealistic.
@@ -116,6 +119,17 @@ class EnvOptions:
     - ``reward_weights`` [defaults of RewardWeights]: mapping of ``tracking, separation, crash,
       effort, tracking_scale`` or a :class:`~cdeform_env.flight.env.rewards.RewardWeights`.
     - ``max_tilt`` [60 deg = 1.047 rad]: tilt (rad) beyond which a drone is ``"tilt"``-crashed.
+    - ``ended_agents`` [``"freeze"``]: what happens to a drone whose episode ended (collision,
+      crash, tilt, out_of_arena) while others fly on. ``freeze``: it stays in ``env.agents``
+      with an all-zero observation, reward 0 and its actions ignored, terminated only when the
+      team's episode ends (SuperSuit's "black death": what SuperSuit/SB3, TorchRL without a
+      mask and RLlib all accept). ``remove``: it is terminated and leaves ``env.agents`` at
+      once (PettingZoo's convention; TorchRL then needs ``use_mask=True``). ``end_team``: its
+      end ends the team's episode (it is terminated, the others truncated).
+    - ``max_cycles`` [None: the scenario's episode, ceil((t0 + T + hold) x control_hz)]:
+      control steps after which every agent is truncated (PettingZoo's MPE/SISL/butterfly
+      option; longer than the scenario holds its final shape). Settable later as
+      ``env.max_cycles``.
     """
 
     profile: str = "crazyflie"
@@ -139,6 +153,8 @@ class EnvOptions:
     render_size: tuple[int, int] = (640, 480)
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
     max_tilt: float = DEFAULT_MAX_TILT
+    ended_agents: str = "freeze"
+    max_cycles: int | None = None
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -151,6 +167,9 @@ class EnvOptions:
         _choice("action_type", self.action_type, ACTION_TYPES)
         _choice("onboard", self.onboard, ONBOARD_CONTROLLERS)
         _choice("reference", self.reference, REFERENCE_MODES)
+        _choice("ended_agents", self.ended_agents, ENDED_AGENTS)
+        if self.max_cycles is not None:
+            s(self, "max_cycles", _int("max_cycles", self.max_cycles, 1))
         _choice("positioning", self.positioning, POSITIONING_KINDS)
         if self.render_mode is not None:
             _choice("render_mode", self.render_mode, (None, *RENDER_MODES))

@@ -1,26 +1,33 @@
 """The PettingZoo ParallelEnv: plan + physics world + positioning + actions + rewards, composed.
 
-~500 lines: the PettingZoo API (reset/step/render/spaces) and the accessors tools read
-(snapshot, references, true positions) share the per-step arrays; the work itself lives in
-the modules it composes (actions, observation, rewards, events, reference, the onboard stack).
+~650 lines: the PettingZoo API (reset/step/render/spaces/state, the three ways an ended agent
+is reported) and the accessors tools read (snapshot, references, true positions) share the
+per-step arrays; the work itself lives in the modules it composes (actions, observation,
+global_state, rewards, events, reference, the onboard stack).
 
 Agents ``cf1 ... cfN`` start level and at hover speed on the reference at t = 0 (the initial
-formation) and fly until ``Scenario.episode_time`` (t0 + T + hold: truncation) unless they end
-earlier (termination; see events.py: collision, crash, tilt, out_of_arena). An agent that ends
-leaves ``env.agents``; its body is parked far outside the arena with its motors off, so it
-exerts no forces and touches nothing. Its entries in :meth:`snapshot` / :meth:`true_positions`
-stay frozen at the values of its last step.
+formation) and fly until ``Scenario.episode_time`` (t0 + T + hold; or ``max_cycles`` control
+steps: truncation) unless they end earlier (see events.py: collision, crash, tilt,
+out_of_arena). A drone that ends is parked far outside the arena with its motors off, so it
+exerts no forces and touches nothing; its entries in :meth:`snapshot` / :meth:`true_positions`
+/ :meth:`state` stay frozen at the values of its last step. How it is reported follows
+``options.ended_agents``: ``freeze`` (default: it stays in ``env.agents`` with zero
+observations and rewards until the team's episode ends, then terminated), ``remove``
+(terminated at once, it leaves ``env.agents``: PettingZoo's convention) or ``end_team`` (it is
+terminated and every other agent truncated).
 
 For the rest of the project: ``env.scenario``, ``env.plan``, ``env.options`` (EnvOptions),
 ``env.drone_model``, ``env.control_dt``, ``env.t``, ``env.obs_layout``, ``env.action_layout``,
 ``env.action_scales``, ``env.hover_action``, ``env.possible_agents``, :meth:`true_positions`,
 :meth:`references`, :meth:`world_state` and :meth:`snapshot` (what the recorder stores).
 
-Actions for agents that already ended are ignored; unknown names, missing live agents, wrong
-shapes and non-finite values raise ValueError (actions.parse_actions). ``infos[agent]`` holds
-``t``, ``tracking_error`` (true, m), ``nearest_distance`` (true distance to the nearest live
-drone, inf when alone), ``position`` (true, (3,)), ``event`` (None or the kind that ended the
-agent) and ``other`` (the other agent of a collision, else None).
+Actions for agents that already ended are ignored (and may be left out); unknown names, missing
+flying agents, wrong shapes and non-finite values raise ValueError (actions.parse_actions).
+``infos[agent]`` holds numbers and arrays only: ``t``, ``tracking_error`` (true, m),
+``nearest_distance`` (true distance to the nearest live drone, inf when alone), ``position``
+(true, (3,)), ``event`` (0 while flying, else the code of the kind that ended the agent:
+events.EVENT_CODES, 1 collision, 2 crash, 3 tilt, 4 out_of_arena) and ``other`` (the index in
+``possible_agents`` of the other drone of a collision, else -1).
 """
 
 from __future__ import annotations
@@ -36,12 +43,20 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from cdeform_env.common.errors import OptionError
 from cdeform_env.flight.control.onboard import OnboardStack
 from cdeform_env.flight.control.setpoint import FirmwareState
 from cdeform_env.flight.disturbance import Disturbance
 from cdeform_env.flight.drone_models import get_drone_model
 from cdeform_env.flight.env.actions import make_action_mode, parse_actions
-from cdeform_env.flight.env.events import arena_box, detect_events
+from cdeform_env.flight.env.events import (
+    EVENT_CODES,
+    NO_EVENT,
+    NO_OTHER,
+    arena_box,
+    detect_events,
+)
+from cdeform_env.flight.env.global_state import GlobalState
 from cdeform_env.flight.env.observation import ObservationBuilder, knn
 from cdeform_env.flight.env.options import EnvOptions
 from cdeform_env.flight.env.reference import make_reference
@@ -102,12 +117,15 @@ class CdeformParallelEnv(ParallelEnv):
             Disturbance(opt.disturbance, n, self.control_dt) if opt.disturbance else None
         )
         self.observation_spaces = {a: self._obs.space() for a in self.possible_agents}
+        self._state = GlobalState(n)
+        self.state_space = self._state.space()
+        self._zero_obs = np.zeros(self._obs.dim, dtype=np.float32)
         self.action_spaces = {a: self._act.space() for a in self.possible_agents}
         box = arena_box(None if scen.arena is None else (scen.arena.low, scen.arena.high))
         # broadcast to (N, 3) once: same-shape operands are cheaper every step
         self._box = tuple(np.ascontiguousarray(np.broadcast_to(b, (n, 3))) for b in box)
         self._reward = RewardFunction(opt.reward_weights, scen.delta, scen.radius, self._act.hover)
-        self._max_steps = math.ceil(scen.episode_time * opt.control_hz - 1e-9)
+        self._max_steps = opt.max_cycles or math.ceil(scen.episode_time * opt.control_hz - 1e-9)
         gui = opt.render_mode == "human"
         if gui:
             _check_display()
@@ -127,7 +145,9 @@ class CdeformParallelEnv(ParallelEnv):
         self._alive = np.zeros(n, dtype=bool)
         self._last_action = np.zeros((n, self._act.dim))
         self._events: list[dict[str, Any]] = []
-        self._live_idx: list[int] = []
+        self._end_codes: list[tuple[int, int]] = []
+        self._live_idx: list[int] = []  # indices of the drones still flying
+        self._live: list[str] = []  # their names (env.agents also lists frozen ones)
         self._cos_max_tilt = math.cos(opt.max_tilt)
         self._k_near = max(opt.neighbors, 1)  # >= 1: the nearest distance for infos/rewards
         self._wall0 = 0.0
@@ -183,7 +203,9 @@ class CdeformParallelEnv(ParallelEnv):
         self._alive = np.ones(n, dtype=bool)
         self._last_action = np.zeros((n, self._act.dim))
         self._events = []
+        self._end_codes = [(NO_EVENT, NO_OTHER)] * n  # per drone: how it ended
         self.agents = self.possible_agents[:]
+        self._live = self.possible_agents[:]
         self._live_idx = list(range(n))
         self._wall0 = time.perf_counter()
         near = knn(state.position, self._alive, self._k_near)
@@ -194,13 +216,15 @@ class CdeformParallelEnv(ParallelEnv):
         return obs, infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        """Apply one action per live agent for one control step (physics_hz / control_hz
-        physics steps); returns (observations, rewards, terminations, truncations, infos)."""
+        """Apply one action per flying agent for one control step (physics_hz / control_hz
+        physics steps); returns (observations, rewards, terminations, truncations, infos)
+        for the agents of ``env.agents`` before the step."""
         if not self._ready:
             raise RuntimeError("call reset() before step()")
-        live, idx = self.agents, self._live_idx
-        if not live:
+        reported = self.agents
+        if not reported:
             raise RuntimeError("the episode is over (no live agents): call reset()")
+        live, idx = self._live, self._live_idx
         act = parse_actions(actions, live, self._index, self._act.dim, self._act_high)
         if len(idx) == self.n_drones:
             self._last_action = act
@@ -232,44 +256,137 @@ class CdeformParallelEnv(ParallelEnv):
         self._observe(state, was_alive, None if ended else near)
         rew = self._reward(self._track_err, self._nearest, crashed, self._last_action)
         truncate = self._step_count >= self._max_steps
-        obs = self._obs_dict(live, idx)
-        infos = self._infos(live, idx, ended)
-        everyone = len(idx) == self.n_drones  # then idx == range(N)
-        rewards = dict(zip(live, (rew if everyone else rew[idx]).tolist(), strict=True))
-        if not ended:
+        everyone = len(idx) == self.n_drones  # then idx == range(N) and reported == live
+        if everyone and not ended:  # the common case
+            obs = self._obs_dict(live, idx)
+            infos = self._infos(live, idx, {})
+            rewards = dict(zip(live, rew.tolist(), strict=True))
             terms = dict.fromkeys(live, False)
             truncs = dict.fromkeys(live, truncate)
             if truncate:
-                self.agents, self._live_idx = [], []
+                self._end_episode()
         else:
-            names, t = self.possible_agents, self.t
-            for i, (kind, other) in sorted(ended.items()):
-                self._events.append(
-                    {
-                        "t": t,
-                        "agent": names[i],
-                        "kind": kind,
-                        "other": names[other] if other >= 0 else None,
-                    }
-                )
-            terms = {a: i in ended for a, i in zip(live, idx, strict=True)}
-            truncs = {a: truncate and i not in ended for a, i in zip(live, idx, strict=True)}
-            self._park(sorted(ended))
-            keep = [(a, i) for a, i in zip(live, idx, strict=True) if i not in ended]
-            if truncate or not keep:
-                self.agents, self._live_idx = [], []
-            else:
-                self.agents = [a for a, _ in keep]
-                self._live_idx = [i for _, i in keep]
+            obs, rewards, terms, truncs, infos = self._report(
+                reported, live, idx, ended, rew, truncate
+            )
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terms, truncs, infos
 
-    def render(self) -> np.ndarray | None:
+    def _report(
+        self,
+        reported: list[str],
+        live: list[str],
+        idx: list[int],
+        ended: dict[int, tuple[str, int]],
+        rew: np.ndarray,
+        truncate: bool,
+    ) -> tuple[dict, dict, dict, dict, dict]:
+        """The step's dicts when some drone ended, now or before (``options.ended_agents``)."""
+        names, t = self.possible_agents, self.t
+        for i, (kind, other) in sorted(ended.items()):
+            self._events.append(
+                {
+                    "t": t,
+                    "agent": names[i],
+                    "kind": kind,
+                    "other": names[other] if other >= 0 else None,
+                }
+            )
+        if ended:
+            self._park(sorted(ended))
+        mode = self.options.ended_agents
+        flying_before = set(live)
+        frozen = [a for a in reported if a not in flying_before]  # ended earlier (freeze only)
+        obs = self._obs_dict(live, idx)
+        infos = self._infos(live, idx, ended)
+        rewards = dict(zip(live, rew[idx].tolist(), strict=True))
+        for a in frozen:
+            obs[a] = self._zero_obs.copy()
+            rewards[a] = 0.0
+        if frozen:
+            infos.update(self._infos(frozen, [self._index[a] for a in frozen], {}))
+        keep = [(a, i) for a, i in zip(live, idx, strict=True) if i not in ended]
+        over = truncate or not keep or (mode == "end_team" and bool(ended))
+        if mode == "freeze" and not over:  # the ended stay, not yet terminated
+            terms = dict.fromkeys(reported, False)
+            truncs = dict.fromkeys(reported, False)
+        else:
+            flying = {a for a, _ in keep}
+            terms = {a: a not in flying for a in reported}
+            truncs = {a: over and a in flying for a in reported}
+        if over:
+            self._end_episode()
+        else:
+            self._live = [a for a, _ in keep]
+            self._live_idx = [i for _, i in keep]
+            self.agents = reported if mode == "freeze" else self._live[:]
+        return obs, rewards, terms, truncs, infos
+
+    def _end_episode(self) -> None:
+        self.agents, self._live, self._live_idx = [], [], []
+
+    def state(self) -> np.ndarray:
+        """The global state (true, every possible agent, fixed size: see global_state.py)."""
+        if not self._ready:
+            raise RuntimeError("call reset() before state()")
+        ref = self._ref
+        return self._state.build(
+            self._snap_pos,
+            self._snap_vel,
+            self._snap_rpy,
+            self._snap_w,
+            ref.position,
+            ref.velocity,
+            ref.acceleration,
+            self._alive.astype(np.float64),
+            ref.tau,
+        )
+
+    @property
+    def max_cycles(self) -> int:
+        """Control steps after which the episode is truncated (settable, PettingZoo style)."""
+        return self._max_steps
+
+    @max_cycles.setter
+    def max_cycles(self, steps: int) -> None:
+        self.options = self.options.replace(max_cycles=steps)
+        self._max_steps = self.options.max_cycles
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
         """``rgb_array``: (H, W, 3) uint8 image of the live drones with red reference markers.
-        ``human``: the PyBullet GUI shows the flight (paced to real time); returns None."""
+        ``human``: the PyBullet GUI shows the flight (paced to real time); returns None.
+
+        ``mode`` (optional, for clients that pass one, e.g. RLlib's ``render(render_mode)``):
+        None or the env's own ``render_mode`` renders as that; ``rgb_array`` always works.
+        """
+        if mode is not None and mode != self.render_mode:
+            if mode != "rgb_array":
+                raise OptionError(
+                    "render mode",
+                    mode,
+                    f"None, 'rgb_array' or this env's render_mode {self.render_mode!r} "
+                    "(human needs render_mode='human' when the env is made)",
+                )
+            return self._render_rgb()
         if self.render_mode is None:
             return None
+        if self.render_mode == "rgb_array":
+            return self._render_rgb()
+        refs, camera = self._camera()
+        self._world.show_in_gui(refs, camera)
+        lag = self.t - (time.perf_counter() - self._wall0)
+        if lag > 0:
+            time.sleep(min(lag, 0.1))
+        return None
+
+    def _render_rgb(self) -> np.ndarray:
+        refs, camera = self._camera()
+        w, h = self.options.render_size
+        return self._world.render(w, h, markers=refs, camera=camera)
+
+    def _camera(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """The references to mark and a camera aimed at the live team."""
         live = self._alive if self._ready else np.ones(self.n_drones, dtype=bool)
         refs = self._ref.position[live] if self._ready else self.scenario.positions_array
         pos = self._snap_pos[live] if self._ready else self.scenario.positions_array
@@ -279,14 +396,7 @@ class CdeformParallelEnv(ParallelEnv):
             "target": 0.5 * (lo + hi),
             "distance": max(1.0, 0.85 * float(np.linalg.norm(hi - lo)) + 0.5),
         }
-        if self.render_mode == "human":
-            self._world.show_in_gui(refs, camera)
-            lag = self.t - (time.perf_counter() - self._wall0)
-            if lag > 0:
-                time.sleep(min(lag, 0.1))
-            return None
-        w, h = self.options.render_size
-        return self._world.render(w, h, markers=refs, camera=camera)
+        return refs, camera
 
     def close(self) -> None:
         """Free the PyBullet client (idempotent)."""
@@ -427,13 +537,17 @@ class CdeformParallelEnv(ParallelEnv):
         pos, vel = state.position, state.velocity
         est = self._estimator
         est_pos, est_vel = (pos, vel) if est is None else (est.position, est.velocity)
+        rpy, rates = state.rpy, state.angular_velocity_body
         if self._step_count == 0 or len(self._live_idx) == self.n_drones:  # update.all()
             self._snap_pos, self._snap_vel, self._snap_est = pos, vel, est_pos
+            self._snap_rpy, self._snap_w = rpy, rates
         else:
             m = update[:, None]
             self._snap_pos = np.where(m, pos, self._snap_pos)
             self._snap_vel = np.where(m, vel, self._snap_vel)
             self._snap_est = np.where(m, est_pos, self._snap_est)
+            self._snap_rpy = np.where(m, rpy, self._snap_rpy)
+            self._snap_w = np.where(m, rates, self._snap_w)
         ref = self._ref = self._reference.compute(
             self._step_count, self._snap_pos, self._snap_vel, live
         )
@@ -445,8 +559,8 @@ class CdeformParallelEnv(ParallelEnv):
             ref.acceleration,
             est_pos,
             est_vel,
-            state.rpy,
-            state.angular_velocity_body,
+            rpy,
+            rates,
             ref.tau,
             live,
             self._last_action,
@@ -462,6 +576,7 @@ class CdeformParallelEnv(ParallelEnv):
     def _infos(
         self, agents: list[str], idx: list[int], ended: dict[int, tuple[str, int]]
     ) -> dict[str, dict]:
+        """Numbers and arrays only (events.EVENT_CODES; ``other`` an agent index or -1)."""
         t = self.t
         err = self._track_err.tolist()
         near = self._nearest.tolist()
@@ -473,24 +588,25 @@ class CdeformParallelEnv(ParallelEnv):
                     "tracking_error": e,
                     "nearest_distance": d,
                     "position": x,
-                    "event": None,
-                    "other": None,
+                    "event": NO_EVENT,
+                    "other": NO_OTHER,
                 }
                 for a, e, d, x in zip(agents, err, near, pos, strict=True)
             }
-        names = self.possible_agents
-        out = {}
-        for a, i in zip(agents, idx, strict=True):
-            ev = ended.get(i) if ended else None
-            out[a] = {
+        codes = self._end_codes
+        for i, (kind, other) in ended.items():
+            codes[i] = (EVENT_CODES[kind], other if other >= 0 else NO_OTHER)
+        return {
+            a: {
                 "t": t,
                 "tracking_error": err[i],
                 "nearest_distance": near[i],
                 "position": pos[i],
-                "event": None if ev is None else ev[0],
-                "other": None if ev is None or ev[1] < 0 else names[ev[1]],
+                "event": codes[i][0],
+                "other": codes[i][1],
             }
-        return out
+            for a, i in zip(agents, idx, strict=True)
+        }
 
     def _park(self, indices: list[int]) -> None:
         """Move ended drones far away, at rest on the ground, 1 m apart (motors off)."""
