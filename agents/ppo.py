@@ -4,7 +4,9 @@ The checkpoint (`agents/checkpoints/ppo_follower.npz`) holds the MLP weights exp
 stable-baselines3 PPO policy, the observation-normalisation statistics, the feature layout it
 was trained on and a record of how it was produced (command, seed, git revision, wall time).
 Actions are world velocity setpoints (action_type `velocity`): a setpoint a real Crazyflie
-accepts (cflib send_velocity_world_setpoint), so the same policy can fly hardware.
+accepts (cflib send_velocity_world_setpoint), so the same policy can fly hardware. On an env
+with the default `setpoint` actions it flies through agents.setpoint_adapter (the onboard PID's
+position loop turned into the same velocity command), so `agents.make("ppo", make_env())` works.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from numpy.typing import NDArray
 
 from agents.base import FloatArray, VectorController
 from agents.ppo_features import FEATURE_DIM, FEATURES, features
+from agents.setpoint_adapter import VelocityToSetpoint
 from cdeform_env.common.atomic import atomic_path
 from cdeform_env.common.errors import PolicyFileError
 
@@ -113,13 +116,27 @@ class PPOFollower(VectorController):
     """The learned follower: features from the observation -> numpy MLP -> velocity setpoint."""
 
     name = "ppo"
-    supported_action_types = ("velocity",)
+    supported_action_types = ("velocity", "setpoint")
     default_action_type = "velocity"
 
     def __init__(self, env: Any, policy_path: str | Path | None = None, **kw: Any) -> None:
         super().__init__(env, **kw)
         self.policy = NumpyPolicy.load(policy_path or CHECKPOINT)
+        self.adapter = VelocityToSetpoint(env, self.n) if self.action_type == "setpoint" else None
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode (and the adapter's copy of the firmware integrators)."""
+        super().reset(seed)
+        if self.adapter is not None:
+            self.adapter.reset()
 
     def compute(self, obs: FloatArray, idx: NDArray[np.intp]) -> FloatArray:
         """One batched forward pass for every live drone."""
-        return self.policy(features(obs, self.layout))
+        if self.adapter is None:
+            return self.policy(features(obs, self.layout))
+        # the policy sees its own last velocity action, as in training
+        start = self.layout["last_action"].start
+        own = np.concatenate([obs[:, :start], self.adapter.last[idx]], axis=1)
+        layout = {**self.layout, "last_action": slice(start, start + 3)}
+        velocity = self.policy(features(own, layout))
+        return self.adapter.setpoints(velocity, obs[:, self.layout["pos"]], idx)
