@@ -2,9 +2,11 @@
 
     python -m train.ppo --timesteps 2000000 --seed 0 --out runs/ppo
     python -m train.ppo --timesteps 20000 --n-copies 2 --out /tmp/ppo-smoke   # a smoke run
+    python -m train.ppo --resume runs/ppo --timesteps 500000   # 500 k more steps of that run
 
 Each copy of RandomDeformationEnv (train/randomized.py) is one SuperSuit Markov vector env whose
-sub-envs are its drones (a crash ends the team episode); copies with different team sizes are
+sub-envs are its drones (the env's ``ended_agents="end_team"``: a crash ends the team
+episode); copies with different team sizes are
 concatenated, wrapped for SB3, monitored and normalised (VecNormalize; the statistics are saved
 inside the exported policy). SuperSuit's SB3 wrapper has no seed(), so PPO is not given `seed=`:
 torch/numpy are seeded here and every env copy carries its own seeded generator (reference §4).
@@ -14,6 +16,12 @@ rule (cdeform_env.leaderboard.ranking) that applies to one controller: fewest fa
 scenarios (a collision or crash, or more than 5 % of samples outside delta), then the lowest
 geometric mean of the rms tracking errors (the leaderboard's geometric-mean ratio to the best,
 whose denominator is the same for every candidate flown on the same scenarios).
+
+Besides the numpy policies (``best.npz``, ``last.npz``) every evaluation saves what an SB3 user
+resumes or fine-tunes from: ``model.zip`` (``PPO.load``) and ``vecnormalize.pkl``
+(``VecNormalize.load``); ``--resume DIR`` loads both, with DIR's history and best policy, and
+trains ``--timesteps`` more agent-steps (into DIR unless --out says otherwise). Without the
+``[train]`` extra the trainer stops with one line naming it (exit 2 from ``cdeform train``).
 """
 
 from __future__ import annotations
@@ -31,15 +39,35 @@ from typing import Any
 
 import numpy as np
 
-from cdeform_env.common.atomic import atomic_copy
+from cdeform_env.common.atomic import atomic_copy, atomic_path
+from cdeform_env.common.errors import UsageError
 from train.curve import plot_training_curve
 
 #: What each periodic evaluation logs (TensorBoard eval/*, the kept policy's meta, summary.json).
 EVAL_KEYS = ("failed_entries", "geomean_rms_tracking_error")
+#: The SB3 files of a run (saved at every evaluation; --resume reads them).
+MODEL_FILE, VECNORM_FILE = "model.zip", "vecnormalize.pkl"
+#: What the trainer imports; without one of them it names the extra to install.
+TRAIN_MODULES = ("torch", "stable_baselines3", "supersuit", "tensorboard")
 EVAL_SCENARIOS = {
     "paper-3d-fast": ("paper-3d", {"duration": 8.0, "hold": 2.0}, {}),
     "paper-2d-fast": ("paper-2d", {"duration": 10.0, "hold": 2.0}, {"positioning": "lps"}),
 }
+
+
+def require_train_extra() -> None:
+    """UsageError (one line, naming ``pip install 'cdeform-env[train]'``) if a training
+    dependency cannot be imported."""
+    import importlib
+
+    for name in TRAIN_MODULES:
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:
+            raise UsageError(
+                f"train: {name} cannot be imported ({exc}); the trainer needs the [train] "
+                "extra: pip install 'cdeform-env[train]'"
+            ) from None
 
 
 def git_revision() -> str:
@@ -78,7 +106,7 @@ def build_vec_env(
                 scenarios=scenarios,
                 max_duration=max_duration,
             )
-            return MarkovVectorEnv(env, black_death=False)  # team episodes end on a crash
+            return MarkovVectorEnv(env, black_death=False)  # ended_agents="end_team"
 
         return fn
 
@@ -187,7 +215,20 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="copy the best policy to agents/checkpoints/ppo_follower.npz",
     )
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help=f"continue the run in DIR ({MODEL_FILE}, {VECNORM_FILE}, history): --timesteps "
+        "more agent-steps, written to DIR unless --out is given",
+    )
     args = p.parse_args(argv)
+    if args.resume is not None:
+        for name in (MODEL_FILE, VECNORM_FILE):
+            if not (Path(args.resume) / name).is_file():
+                p.error(f"--resume: {str(Path(args.resume) / name)!r} not found")
+        if "--out" not in argv and not any(a.startswith("--out=") for a in argv):
+            args.out = args.resume
     if args.timesteps <= 0 or args.n_copies <= 0 or args.eval_every <= 0:
         p.error("--timesteps, --n-copies and --eval-every must be positive")
     try:
@@ -215,26 +256,37 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     venv = build_vec_env(args.n_copies, args.team_sizes, args.seed, scenarios, args.max_duration)
     venv = VecMonitor(venv)
     gamma = 0.98
-    venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=gamma)
-    venv.seed = lambda seed=None: [seed]  # SuperSuit's wrapper has none; PPO is not seeded via it
+    resume = Path(args.resume) if args.resume else None
+    if resume is not None:  # the saved statistics, still updated while training
+        venv = VecNormalize.load(str(resume / VECNORM_FILE), venv)
+        venv.training = True
+    else:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=gamma)
+    venv.seed = _no_seed  # SuperSuit's wrapper has none; PPO is not seeded via it
     batch = args.batch_size or max(64, args.n_steps * venv.num_envs // 4)
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=args.n_steps,
-        batch_size=batch,
-        n_epochs=args.n_epochs,
-        learning_rate=args.lr,
-        gamma=gamma,
-        gae_lambda=0.95,
-        clip_range=0.2,
-        ent_coef=0.0,
-        max_grad_norm=0.5,
-        device="cpu",
-        policy_kwargs={"net_arch": [64, 64], "log_std_init": args.log_std_init},
-        tensorboard_log=str(out / "tb"),
-        verbose=0,
-    )
+    ppo_kwargs = {
+        "n_steps": args.n_steps,
+        "batch_size": batch,
+        "n_epochs": args.n_epochs,
+        "learning_rate": args.lr,
+        "gamma": gamma,
+        "gae_lambda": 0.95,
+        "clip_range": 0.2,
+        "ent_coef": 0.0,
+        "max_grad_norm": 0.5,
+        "tensorboard_log": str(out / "tb"),
+        "verbose": 0,
+    }
+    if resume is not None:
+        model = PPO.load(str(resume / MODEL_FILE), env=venv, device="cpu", **ppo_kwargs)
+    else:
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            device="cpu",
+            policy_kwargs={"net_arch": [64, 64], "log_std_init": args.log_std_init},
+            **ppo_kwargs,
+        )
     command = "python -m train.ppo " + " ".join(shlex.quote(a) for a in argv)
     base_meta = {
         "command": command,
@@ -247,12 +299,16 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     }
     history: list[dict[str, Any]] = []
     best: dict[str, Any] = {}
+    if resume is not None:
+        history, best = _resumed_history(resume, out)
+        base_meta["resumed_from"] = str(resume)
     start = time.time()
+    start_steps = int(model.num_timesteps)
 
     class EvalCallback(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
-            self.next_eval = args.eval_every
+            self.next_eval = start_steps + args.eval_every
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
@@ -267,6 +323,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                 "wall_time_s": round(time.time() - start, 1),
             }
             cand = export_policy(self.model, venv, out / "last.npz", meta)
+            save_sb3(self.model, venv, out)
             result = evaluate_policy_file(cand, seed=args.seed)
             buf = self.model.ep_info_buffer
             rew = float(np.mean([e["r"] for e in buf])) if buf else None
@@ -309,7 +366,10 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
 
     callback = EvalCallback()
     model.learn(
-        total_timesteps=args.timesteps, callback=callback, progress_bar=not args.no_progress
+        total_timesteps=args.timesteps,
+        callback=callback,
+        progress_bar=not args.no_progress,
+        reset_num_timesteps=resume is None,  # resumed: --timesteps more
     )
     if not history or history[-1]["timesteps"] != model.num_timesteps:
         callback.evaluate()
@@ -322,12 +382,40 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         "timesteps": model.num_timesteps,
         "best": {k: best[k] for k in ("timesteps", *EVAL_KEYS)},
         "best_policy": str(out / "best.npz"),
+        "sb3_model": str(out / MODEL_FILE),
+        "vecnormalize": str(out / VECNORM_FILE),
         "training_curve": str(out / "training_curve.png"),
     }
     if args.ship:
         summary["shipped"] = str(ship_policy(out, summary))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _no_seed(seed: int | None = None) -> list[int | None]:
+    """``seed()`` of the vector env (SuperSuit's has none); module-level so VecNormalize pickles."""
+    return [seed]
+
+
+def save_sb3(model: Any, venv: Any, out: Path) -> None:
+    """Write the SB3 model and the VecNormalize statistics, each atomically."""
+    with atomic_path(out / MODEL_FILE, ".zip") as tmp:
+        model.save(str(tmp))
+    with atomic_path(out / VECNORM_FILE, ".pkl") as tmp:
+        venv.save(str(tmp))
+
+
+def _resumed_history(resume: Path, out: Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The run's evaluation history and its best entry (copying best.npz into a new --out)."""
+    path = resume / "history.json"
+    history = json.loads(path.read_text()) if path.is_file() else []
+    best: dict[str, Any] = {}
+    if history and (resume / "best.npz").is_file():
+        top = min(history, key=lambda h: h["eval"]["key"])
+        best = {**top["eval"], "timesteps": top["timesteps"]}
+        if out.resolve() != resume.resolve():
+            atomic_copy(resume / "best.npz", out / "best.npz")
+    return history, best
 
 
 def ship_policy(out: Path, summary: dict[str, Any]) -> Path:
@@ -364,10 +452,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `python -m train.ppo` and `cdeform train`."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parse_args(argv)
+    require_train_extra()
     summary = train(args, argv)
     print(json.dumps(summary, indent=2))
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except UsageError as exc:
+        sys.stderr.write(f"python -m train.ppo: error: {exc}\n")
+        raise SystemExit(2) from None

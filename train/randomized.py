@@ -78,6 +78,9 @@ def random_env_options(rng: np.random.Generator) -> dict[str, Any]:
         "randomize": 0.1,
         "neighbors": 3,
         "reward_weights": TRAIN_REWARD,
+        # SuperSuit's Markov vector env needs every agent at every step: a crash ends the
+        # team's episode (the crashed drone terminated, the others truncated)
+        "ended_agents": "end_team",
     }
     if rng.random() < 0.25:
         heading = rng.uniform(0, 2 * np.pi)
@@ -163,13 +166,6 @@ class RandomDeformationEnv(ParallelEnv):
             {a: act for a, act in actions.items() if a in live}
         )
         self.agents = list(self._env.agents)
-        if any(term.values()):
-            # SuperSuit 3.11's Markov vector env cannot take agent death (even with black_death):
-            # a crash ends the whole team's episode; the others are truncated, not terminated.
-            for agent in trunc:
-                trunc[agent] = trunc[agent] or not term[agent]
-            self.agents = []
-
         for agent, inf in info.items():
             err = inf.get("tracking_error")
             if err is not None:

@@ -46,8 +46,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `cdeform` console script."""
+    """Entry point of the `cdeform` console script.
+
+    ``cdeform train ARGS`` hands ARGS to the trainer untouched (its own parser reads them, its
+    ``--help`` included); a leading ``--`` is dropped.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv and argv[0] == "train":
+            rest = argv[1:]
+            return commands.run_trainer(rest[1:] if rest[:1] == ["--"] else rest)
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except CdeformError as exc:

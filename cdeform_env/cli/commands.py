@@ -21,7 +21,15 @@ from typing import Any
 from cdeform_env.cli.options import add_env_options, env_options
 from cdeform_env.common.errors import UsageError
 
-__all__ = ["cmd_export", "cmd_fly", "cmd_leaderboard", "cmd_train", "load_trainer", "register"]
+__all__ = [
+    "cmd_export",
+    "cmd_fly",
+    "cmd_leaderboard",
+    "cmd_train",
+    "load_trainer",
+    "register",
+    "run_trainer",
+]
 
 TRAINER_GROUP = "cdeform_env.trainers"
 DEFAULT_TRAINER = "ppo"
@@ -76,7 +84,12 @@ def register(sub: Any) -> None:
     export.add_argument("--channel", type=int, default=80)
     export.set_defaults(func=cmd_export)
 
-    train = sub.add_parser("train", help="train a PPO follower (needs the [train] extra)")
+    # listed for `cdeform --help`; cli.main hands `cdeform train ...` to run_trainer directly
+    train = sub.add_parser(
+        "train",
+        help="train a PPO follower (needs the [train] extra); every option goes to the "
+        "trainer: `cdeform train --help`",
+    )
     train.add_argument(
         "rest", nargs=argparse.REMAINDER, help="arguments of the trainer (python -m train.ppo)"
     )
@@ -221,7 +234,12 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Run the registered trainer (`python -m train.ppo` for the default, ppo)."""
-    return int(load_trainer(DEFAULT_TRAINER)(args.rest) or 0)
+    return run_trainer(args.rest)
+
+
+def run_trainer(argv: list[str]) -> int:
+    """The default trainer's main(argv): every argument is the trainer's."""
+    return int(load_trainer(DEFAULT_TRAINER)(list(argv)) or 0)
 
 
 def load_trainer(name: str) -> Any:
