@@ -66,15 +66,18 @@ def test_header_constant() -> None:
 
 
 def test_fixed_axes_is_exactly_one_quintic_per_drone(tmp_path) -> None:
+    """One quintic, written as two rows of T/2 (Crazyswarm's loader needs two rows)."""
     scen = _fixed_axes_scenario()
     plan = scen.plan()
     T = plan.duration
     res = export_scenario(scen, tmp_path / "out", "crazyswarm")
-    assert res.exact and set(res.pieces.values()) == {1}
+    assert res.exact and set(res.pieces.values()) == {2}
     E_f = np.diag(plan.final_strains)
     for i, name in enumerate(scen.agents):
         rows = _parse(tmp_path / "out" / f"{name}.csv")
-        assert rows.shape == (1, 33) and rows[0, 0] == T
+        assert rows.shape == (2, 33) and rows[:, 0].tolist() == [T / 2, T / 2]
+        # the second row is the first's quintic shifted by T/2 (Taylor), so still a quintic
+        np.testing.assert_array_equal(rows[1, 1:].reshape(4, 8)[:, 6:], 0.0)
         r0 = plan.initial_positions[i]
         delta = (E_f - np.eye(3)) @ (r0 - plan.center) + plan.translation  # D = r_i(T) - r_i0
         c = rows[0, 1:].reshape(4, 8)
@@ -101,7 +104,7 @@ def test_fitted_trajectories_track_the_plan(tmp_path, name: str) -> None:
     ref = plan.positions(plan.t0 + t)
     for i, agent in enumerate(scen.agents):
         rows = _parse(tmp_path / "out" / f"{agent}.csv")
-        assert 1 <= len(rows) <= 31 and len(rows) == res.pieces[agent]
+        assert 2 <= len(rows) <= 31 and len(rows) == res.pieces[agent]
         assert rows[:, 0].sum() == pytest.approx(plan.duration, rel=1e-12)
         np.testing.assert_array_equal(rows[:, 25:], 0.0)  # yaw 0
         err = np.linalg.norm(_evaluate(rows, t) - ref[:, i], axis=1).max()
@@ -137,13 +140,16 @@ def test_exported_velocity_and_acceleration_follow_the_plan(tmp_path, name: str)
     scen = load_scenario(name)
     plan = scen.plan()
     res = export_scenario(scen, tmp_path / "out", "crazyswarm")
+    # the fitted pieces (a single one is written as two halves of the same polynomial)
+    fitted = {f.agent: f.n_pieces for f in fit_plan(plan, agents=scen.agents)}
     t = np.linspace(0.0, plan.duration, 6001)
     ref = plan.sample(plan.t0 + t)
     for i, agent in enumerate(scen.agents):
         path = tmp_path / "out" / f"{agent}.csv"
         rows = _parse(path)
         traj = read_trajectory_csv(path)
-        h = plan.duration / len(rows)
+        assert len(rows) == max(2, fitted[agent])
+        h = plan.duration / fitted[agent]
         eps = res.max_errors[agent]
         for order, want, bound in (
             (1, ref.velocities[:, i], VEL_ERROR_RATIO * eps / h),
@@ -152,7 +158,7 @@ def test_exported_velocity_and_acceleration_follow_the_plan(tmp_path, name: str)
             for got in (_evaluate(rows, t, order), traj.evaluate(t, order)):
                 err = np.linalg.norm(got - want, axis=1).max()
                 assert err <= bound, (agent, order, err, bound)
-        knots = np.concatenate([[0.0], np.cumsum(rows[:, 0])])
+        knots = np.linspace(0.0, plan.duration, fitted[agent] + 1)
         at_knots = plan.sample(plan.t0 + knots)
         np.testing.assert_allclose(_evaluate(rows, knots, 1), at_knots.velocities[:, i], atol=1e-8)
         np.testing.assert_allclose(
@@ -211,8 +217,9 @@ def test_export_with_t0_starts_at_t0_and_holds_before(tmp_path) -> None:
     s = np.linspace(0.0, plan.duration, 501)
     for i, agent in enumerate(fixed.agents):
         rows = _parse(tmp_path / "fixed" / f"{agent}.csv")
-        assert rows.shape == (1, 33)  # the closed-form quintic, no fitted terms
+        assert rows.shape == (2, 33)  # the closed-form quintic (in two halves), no fit
         np.testing.assert_array_equal(rows[0, 1:].reshape(4, 8)[:, [1, 2, 6, 7]], 0.0)
+        np.testing.assert_array_equal(rows[1, 1:].reshape(4, 8)[:, [6, 7]], 0.0)
         for order, want in enumerate((plan.positions, plan.velocities, plan.accelerations)):
             np.testing.assert_allclose(_evaluate(rows, s, order), want(2.5 + s)[:, i], atol=1e-12)
 
@@ -249,7 +256,12 @@ def test_crazyswarm2_yaml(tmp_path) -> None:
     np.testing.assert_allclose(
         [r["initial_position"] for r in robots.values()], scen.positions_array
     )
-    assert "motion_capture" in data["robot_types"]["default"]
+    mocap = data["robot_types"]["default"]["motion_capture"]
+    assert mocap["tracking"] == "librigidbodytracker" and "enabled" not in mocap  # fileversion 3
+    assert data["all"]["firmware_logging"]["enabled"] is True
+    assert data["all"]["firmware_params"]["stabilizer"] == {"estimator": 2, "controller": 2}
+    head = (tmp_path / "out" / "crazyflies.yaml").read_text()
+    assert "mocap:=False" in head  # the LPS advice fileversion 3 follows
 
 
 def test_readme_and_manifest(tmp_path) -> None:

@@ -142,13 +142,17 @@ def crazyflies_yaml(
             }
             for i, p in zip(ids, positions, strict=True)
         }
+        # The keys and values of Crazyswarm2's own template (crazyflie/config/crazyflies.yaml,
+        # fileversion 3): its C++ server reads all.firmware_logging.enabled and
+        # all.firmware_params without defaults, and launch.py reads
+        # robot_types.<type>.motion_capture.tracking (marker and dynamics for
+        # librigidbodytracker) of every enabled robot.
         data = {
             "fileversion": 3,
             "robots": robots,
             "robot_types": {
                 cf_type: {
                     "motion_capture": {
-                        "enabled": True,
                         "tracking": "librigidbodytracker",
                         "marker": "default_single_marker",
                         "dynamics": "default",
@@ -158,18 +162,29 @@ def crazyflies_yaml(
                 },
             },
             "all": {
+                "firmware_logging": {
+                    "enabled": True,
+                    "default_topics": {"pose": {"frequency": 10}, "status": {"frequency": 1}},
+                },
                 "firmware_params": {
                     "commander": {"enHighLevel": 1},
                     "stabilizer": {"estimator": 2, "controller": 2},
+                    "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05},
                 },
                 "reference_frame": "world",
+                "broadcasts": {"num_repeats": 15, "delay_between_repeats_ms": 1},
             },
         }
         head = (
-            "# Crazyswarm2 (ROS 2) crazyflies.yaml written by `cdeform export`.\n"
-            "# Motion capture: keep robot_types.*.motion_capture.enabled: true.\n"
-            "# Loco Positioning (UWB, as in the paper): set motion_capture.enabled: false; the\n"
-            "# Crazyflies then use their onboard LPS estimate (anchor positions set in the LPS).\n"
+            "# Crazyswarm2 (ROS 2) crazyflies.yaml (fileversion 3) written by `cdeform export`.\n"
+            "# Motion capture: as written (rigid bodies tracked by librigidbodytracker: with\n"
+            "# fileversion 3 tracking follows robot_types.*.motion_capture.tracking; there is no\n"
+            "# motion_capture.enabled switch for it).\n"
+            "# Loco Positioning (UWB, as in the paper): start without the motion-capture node,\n"
+            "# `ros2 launch crazyflie launch.py mocap:=False`; each Crazyflie then flies on its\n"
+            "# onboard Kalman estimate from the Loco deck (stabilizer.estimator: 2, set below;\n"
+            "# anchor positions configured in the LPS system), and robot_types.*.motion_capture\n"
+            "# is unused. Stabilizer.controller 2 is Mellinger (1: PID).\n"
             "# Radio addresses follow the Crazyswarm convention 0xE7E7E7E7<id in hex>.\n"
         )
     return head + yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
@@ -218,8 +233,10 @@ def _readme(
             "while every drone stays within delta of its reference."
         )
         fit = (
-            "Principal axes fixed and R = I: each coordinate is exactly one quintic piece "
-            "(c0 = r_i0, c3 = 10 D/T^3, c4 = -15 D/T^4, c5 = 6 D/T^5, D = r_i(T) - r_i0)."
+            "Principal axes fixed and R = I: each coordinate is exactly one quintic "
+            "(c0 = r_i0, c3 = 10 D/T^3, c4 = -15 D/T^4, c5 = 6 D/T^5, D = r_i(T) - r_i0), "
+            "written as two pieces of T/2 (the same quintic, the second Taylor-shifted by T/2): "
+            "Crazyswarm's uav_trajectory.py cannot read a one-row file."
             if exact
             else "Rotating principal axes or R != I: equal pieces of degree 7, each the quintic "
             "Hermite interpolant of the plan's exact position, velocity and acceleration at its "
@@ -353,6 +370,8 @@ def export_scenario(
     else:
         trajs = copy_trajectory_plan(plan, scenario.agents, max_pieces=max_pieces)
         exact = True
+    # Crazyswarm's loader needs two rows (np.loadtxt without ndmin): split single pieces
+    trajs = [t.at_least_two_pieces() for t in trajs]
     warnings = []
     ground = _initial_positions(plan, initial_z)
     if initial_z is not None and scenario.n_drones > 1:

@@ -21,10 +21,17 @@ the path depends on tau only, the error does not depend on T.
 
 A TrajectoryPlan (a scenario of CSV trajectories) is not fitted: ``copy_trajectory_plan``
 writes its own pieces, shifted to absolute positions (error 0; at most max_pieces per drone).
+
+Every written file has at least two pieces (:meth:`PolyTrajectory.at_least_two_pieces`): a
+one-piece trajectory is split at half its duration into the same polynomial on both halves
+(the second Taylor-shifted), because Crazyswarm's ``uav_trajectory.py`` reads the file with
+``np.loadtxt`` (no ``ndmin``), which turns a one-row file into a 1-D array that its loader
+cannot iterate as rows (reference.md §6).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +54,7 @@ __all__ = [
     "fit_plan",
     "is_affine_in_beta",
     "read_trajectory_csv",
+    "taylor_shift",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -86,6 +94,18 @@ class PolyTrajectory:
         s = t - knots[k]
         return polyval(self.coeffs[k, :3, :], s, order)
 
+    def at_least_two_pieces(self) -> PolyTrajectory:
+        """This trajectory with >= 2 pieces: a single piece split at half its duration (the
+        same polynomial; the second half's coefficients Taylor-shifted by the half duration)."""
+        if self.n_pieces != 1:
+            return self
+        half = 0.5 * float(self.durations[0])
+        first = self.coeffs[0]
+        second = taylor_shift(first, half)
+        return PolyTrajectory(
+            self.agent, np.array([half, half]), np.stack([first, second]), self.max_error
+        )
+
     def csv_text(self) -> str:
         """The uav_trajectories CSV: header, then Duration and 32 coefficients per piece."""
         rows = [HEADER]
@@ -96,6 +116,17 @@ class PolyTrajectory:
 
 
 # ----- polynomial helpers -------------------------------------------------------------------
+def taylor_shift(coeffs: FloatArray, h: float) -> FloatArray:
+    """Ascending coefficients (..., K) of q(s) = p(s + h): q_k = sum_j>=k C(j, k) p_j h^(j-k)."""
+    coeffs = np.asarray(coeffs, dtype=float)
+    k = coeffs.shape[-1]
+    out = np.zeros_like(coeffs)
+    for i in range(k):
+        for j in range(i, k):
+            out[..., i] += math.comb(j, i) * coeffs[..., j] * h ** (j - i)
+    return out
+
+
 def _unit_basis() -> tuple[FloatArray, FloatArray]:
     """Monomial coefficients (8, 6) of the quintic Hermite basis on [0, 1], and the 2 bubbles.
 
