@@ -1,7 +1,9 @@
 # One-command set-up on a fresh machine: `make demo` (main job) and `make test` (test suite).
 # torch 2.13.0 (CPU build, on this machine's disk) is installed before anything depending on it,
-# so pip never fetches a multi-GB CUDA build. `make test` also installs the Debian packages of the
-# browser and GUI tests when they are missing (as root; otherwise it says what to install).
+# so pip never fetches a multi-GB CUDA build. The [clients] extra (TorchRL, Ray Tune and RLlib's
+# own deps) lets the client tests (tests/test_client_*.py) run. `make test` also installs the
+# Debian packages of the browser and GUI tests when they are missing (as root; otherwise it says
+# what to install).
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -17,7 +19,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e ".[train,test]"
+	$(BIN)/python -m pip install -q -e ".[train,test,clients]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -137,3 +137,26 @@ def test_render_takes_an_optional_mode() -> None:
     with pytest.raises(OptionError, match="human"):
         env.render("human")
     env.close()
+
+
+@pytest.mark.parametrize("mode", ["freeze", "remove", "end_team"])
+def test_pettingzoo_api_tests_with_crashing_drones(mode: str) -> None:
+    """PettingZoo's own parallel, AEC and seed tests, random actions near the floor (crashes)."""
+    import warnings
+
+    from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+
+    from tests.clients import LOW
+
+    options = {"action_type": "velocity", "ended_agents": mode}
+    env = cdeform_env.make_env(LOW, **options)
+    env.action_space("cf1").seed(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # no "live agent was not given ..." warnings
+        parallel_api_test(env, num_cycles=100)
+    assert env.snapshot()["events"], "random actions 0.3 m above the floor crash some drone"
+    env.close()
+    aec = cdeform_env.env(LOW, **options)
+    api_test(aec, num_cycles=100)
+    aec.close()
+    parallel_seed_test(lambda: cdeform_env.parallel_env(LOW, **options), num_cycles=30)
