@@ -1,5 +1,9 @@
 """Train the learned follower: one PPO policy shared by all drones (PettingZoo->SuperSuit->SB3).
 
+~470 lines: one run's pieces share its state (options, vector env, model, evaluation history,
+kept policy): the command line, the SB3 set-up and resume, the periodic scorecard evaluation,
+the numpy export and shipping.
+
     python -m train.ppo --timesteps 2000000 --seed 0 --out runs/ppo
     python -m train.ppo --timesteps 20000 --n-copies 2 --out /tmp/ppo-smoke   # a smoke run
     python -m train.ppo --resume runs/ppo --timesteps 500000   # 500 k more steps of that run
