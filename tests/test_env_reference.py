@@ -95,7 +95,9 @@ def test_leaders_reference_3d() -> None:
 
 def test_dead_leader_contributes_its_plan() -> None:
     scen = load_scenario("paper-2d", duration=1.0, hold=0.5)
-    env = cdeform_env.make_env(scen, reference="leaders", action_type="rpm", profile="ideal")
+    env = cdeform_env.make_env(
+        scen, reference="leaders", action_type="rpm", profile="ideal", ended_agents="remove"
+    )
     env.reset(seed=0)
     alpha = barycentric_weights(scen.positions_array, scen.leader_indices, 2)
     off = np.full(4, -1.0)
