@@ -74,18 +74,22 @@ def strain_matrix(angles: ArrayLike, strains: ArrayLike) -> FloatArray:
 
 
 def rotation_path(
-    final_angles: ArrayLike, beta: ArrayLike
+    final_angles: ArrayLike, beta: ArrayLike, start_angles: ArrayLike | None = None
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """R(beta) = Rz(psi_f beta) Ry(theta_f beta) Rx(phi_f beta) with exact dR/dbeta, d2R/dbeta2.
+    """R(beta) = Rz(psi(beta)) Ry(theta(beta)) Rx(phi(beta)) with exact dR/dbeta, d2R/dbeta2.
 
-    Vectorised over beta (...,): returns three arrays of shape (..., 3, 3).
+    Each angle moves linearly in beta from ``start_angles`` (default 0: the identity) to
+    ``final_angles``: a = a_0 (1 - beta) + a_f beta (reference.md §1; a keyframe's segment
+    starts from the previous keyframe). Vectorised over beta (...,): three (..., 3, 3) arrays.
     """
     af = np.asarray(final_angles, dtype=float)
+    a0 = np.zeros(3) if start_angles is None else np.asarray(start_angles, dtype=float)
     b = np.asarray(beta, dtype=float)
     # factors in product order: z (psi), y (theta), x (phi)
     factors = []
-    for axis, rate in ((2, af[2]), (1, af[1]), (0, af[0])):
-        rot, gen = _elemental(axis, rate * b)
+    for axis in (2, 1, 0):
+        rate = af[axis] - a0[axis]
+        rot, gen = _elemental(axis, a0[axis] + rate * b)
         d1 = rate * rot @ gen
         d2 = rate**2 * rot @ gen @ gen
         factors.append((rot, d1, d2))
@@ -102,17 +106,24 @@ def rotation_path(
 
 
 def strain_path(
-    final_angles: ArrayLike, final_strains: ArrayLike, beta: ArrayLike
+    final_angles: ArrayLike,
+    final_strains: ArrayLike,
+    beta: ArrayLike,
+    start_angles: ArrayLike | None = None,
+    start_strains: ArrayLike | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """E(beta) with angles = a_f beta, strains = 1 + (eps_f - 1) beta; exact dE/dbeta, d2E/dbeta2.
+    """E(beta) with angles = a_0 + (a_f - a_0) beta, strains = e_0 + (e_f - e_0) beta; exact
+    dE/dbeta, d2E/dbeta2. The start defaults to the identity (angles 0, strains 1).
 
-    Returns (E, dE, ddE, strains(beta)) with E-shaped arrays (..., 3, 3).
+    Returns (E, dE, ddE, strains(beta)) with E-shaped arrays (..., 3, 3). E(beta)'s eigenvalues
+    are the interpolated strains (L is orthogonal), so they move monotonically between ends.
     """
     b = np.asarray(beta, dtype=float)
     ef = np.asarray(final_strains, dtype=float)
-    rot, drot, ddrot = rotation_path(final_angles, b)
-    eps = 1.0 + (ef - 1.0) * b[..., None]
-    deps = np.broadcast_to(ef - 1.0, eps.shape)
+    es = np.ones(3) if start_strains is None else np.asarray(start_strains, dtype=float)
+    rot, drot, ddrot = rotation_path(final_angles, b, start_angles)
+    eps = es + (ef - es) * b[..., None]
+    deps = np.broadcast_to(ef - es, eps.shape)
 
     def sandwich(a: FloatArray, d: FloatArray, c: FloatArray) -> FloatArray:
         return np.einsum("...ij,...j,...kj->...ik", a, d, c)

@@ -3,11 +3,13 @@
 r_i(t) = c + Q(t) (r_i0 - c) + d(t), Q = R(t) E(t). E's principal strains and shear angles, R's
 3-2-1 angles and d move from identity to their final values along the minimum-jerk beta(tau),
 tau = (t - t0) / T. Derivatives are exact (chain rule through beta), not finite differences.
+A plan may start from another shape than the identity (``start_*``): that is one segment of a
+keyframed plan (planner.keyframes), which goes from the previous keyframe to the next.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -69,6 +71,10 @@ class DeformationPlan(SampleShortcuts):
     rotation: FloatArray = field(default_factory=lambda: np.zeros(3))
     translation: FloatArray = field(default_factory=lambda: np.zeros(3))
     center: FloatArray = field(default_factory=lambda: np.zeros(3))
+    start_strains: FloatArray = field(default_factory=lambda: np.ones(3))
+    start_angles: FloatArray = field(default_factory=lambda: np.zeros(3))
+    start_rotation: FloatArray = field(default_factory=lambda: np.zeros(3))
+    start_translation: FloatArray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
         for name in (
@@ -78,6 +84,10 @@ class DeformationPlan(SampleShortcuts):
             "rotation",
             "translation",
             "center",
+            "start_strains",
+            "start_angles",
+            "start_rotation",
+            "start_translation",
         ):
             value = np.array(getattr(self, name), dtype=float)
             value.setflags(write=False)
@@ -102,8 +112,11 @@ class DeformationPlan(SampleShortcuts):
     def _tau_path(self, tau: FloatArray) -> tuple[FloatArray, ...]:
         """Q, d and the positions with their tau-derivatives (unscaled by T)."""
         beta, db, ddb = min_jerk(tau)
-        e0, e1, e2, eps = strain_path(self.final_angles, self.final_strains, beta)
-        r0, r1, r2 = rotation_path(self.rotation, beta)
+        e0, e1, e2, eps = strain_path(
+            self.final_angles, self.final_strains, beta, self.start_angles, self.start_strains
+        )
+        r0, r1, r2 = rotation_path(self.rotation, beta, self.start_rotation)
+        d0, dd = self.start_translation, self.translation - self.start_translation
         # Q(beta) = R E, then chain rule to tau: dQ/dtau = Q' b', d2Q/dtau2 = Q'' b'^2 + Q' b''
         q0 = r0 @ e0
         q1 = r1 @ e0 + r0 @ e1
@@ -114,15 +127,10 @@ class DeformationPlan(SampleShortcuts):
         pos = (
             self.center
             + np.einsum("...ij,nj->...ni", q0, rel)
-            + (beta[..., None] * self.translation)[..., None, :]
+            + (d0 + beta[..., None] * dd)[..., None, :]
         )
-        vel = (
-            np.einsum("...ij,nj->...ni", dq, rel) + (db[..., None] * self.translation)[..., None, :]
-        )
-        acc = (
-            np.einsum("...ij,nj->...ni", ddq, rel)
-            + (ddb[..., None] * self.translation)[..., None, :]
-        )
+        vel = np.einsum("...ij,nj->...ni", dq, rel) + (db[..., None] * dd)[..., None, :]
+        acc = np.einsum("...ij,nj->...ni", ddq, rel) + (ddb[..., None] * dd)[..., None, :]
         return e0, q0, beta, eps, pos, vel, acc
 
     def sample(self, t: ArrayLike) -> PlanSample:
@@ -135,9 +143,10 @@ class DeformationPlan(SampleShortcuts):
             tau=np.clip(tau, 0.0, 1.0),
             E=e0,
             Q=q0,
-            d=beta[..., None] * self.translation,
+            d=self.start_translation
+            + beta[..., None] * (self.translation - self.start_translation),
             strains=-np.sort(-eps, axis=-1),
-            angles=beta[..., None] * self.final_angles,
+            angles=self.start_angles + beta[..., None] * (self.final_angles - self.start_angles),
             positions=pos,
             velocities=vel / self.duration,
             accelerations=acc / self.duration**2,
@@ -146,23 +155,23 @@ class DeformationPlan(SampleShortcuts):
     def min_strain(self) -> float:
         """Smallest principal strain over the whole plan.
 
-        Each strain moves monotonically from 1 to its final value and E(t)'s eigenvalues are those
-        strains (L is orthogonal), so the minimum over time is min(1, min eps_f) exactly.
+        Each strain moves monotonically from its start (1) to its final value and E(t)'s
+        eigenvalues are those strains (L is orthogonal), so the minimum over time is
+        min(min eps_start, min eps_f) exactly.
         """
-        return float(min(1.0, self.final_strains.min()))
+        return float(min(self.start_strains.min(), self.final_strains.min()))
 
     def with_duration(self, duration: float) -> DeformationPlan:
         """The same path flown in a different time T (the path depends on tau only)."""
-        return DeformationPlan(
-            self.initial_positions,
-            self.final_strains,
-            self.final_angles,
-            duration,
-            self.t0,
-            self.rotation,
-            self.translation,
-            self.center,
-        )
+        return replace(self, duration=duration)
+
+    def with_times(self, t0: float, duration: float) -> DeformationPlan:
+        """The same path started at ``t0`` and flown in ``duration`` (a keyframe's segment)."""
+        return replace(self, t0=t0, duration=duration)
+
+    def with_positions(self, positions: ArrayLike) -> DeformationPlan:
+        """The same deformation applied to other initial positions (N', 3)."""
+        return replace(self, initial_positions=np.asarray(positions, dtype=float))
 
     def peak_tau_derivatives(self, samples: int = 2001) -> tuple[float, float]:
         """max over drones and tau of |dr/dtau| and |d2r/dtau2| (sampled, then refined locally)."""

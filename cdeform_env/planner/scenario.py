@@ -39,7 +39,10 @@ from pydantic import (
 from pydantic import ValidationError as PydanticValidationError
 
 from cdeform_env.common.errors import ScenarioError, UnsafePlanError
+from cdeform_env.planner.clearance import ClearanceReport, clearance_report
 from cdeform_env.planner.deformation import decompose_strain, principal_strains, strain_matrix
+from cdeform_env.planner.keyframes import KeyframedPlan
+from cdeform_env.planner.obstacles import Obstacle, obstacle_names
 from cdeform_env.planner.plan import DeformationPlan
 from cdeform_env.planner.poly7 import PolyPieces
 from cdeform_env.planner.safety import (
@@ -55,7 +58,7 @@ from cdeform_env.planner.trajectory import (
     prepare_trajectory_fields,
 )
 
-Plan = DeformationPlan | TrajectoryPlan
+Plan = DeformationPlan | KeyframedPlan | TrajectoryPlan
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 SYMMETRY_TOL = 1e-9
@@ -133,6 +136,35 @@ class FinalShape(BaseModel):
         return strain_matrix(angles, strains)
 
 
+class Keyframe(FinalShape):
+    """One keyframe: a shape (as ``final``), the rigid rotation and translation reached with it,
+    the time its segment takes from the previous keyframe and the time it is held (s)."""
+
+    rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    translation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    duration: float
+    hold: float = 0.0
+
+    @field_validator("rotation", "translation")
+    @classmethod
+    def _finite_vec(cls, v: tuple, info: Any) -> tuple:
+        return _vec3(v, info.field_name)
+
+    @field_validator("duration")
+    @classmethod
+    def _positive_duration(cls, v: float) -> float:
+        if not (math.isfinite(v) and v > 0):
+            raise ScenarioError("duration", v, "a finite positive number of seconds")
+        return v
+
+    @field_validator("hold")
+    @classmethod
+    def _hold(cls, v: float) -> float:
+        if not (math.isfinite(v) and v >= 0):
+            raise ScenarioError("hold", v, "a finite number >= 0 (s)")
+        return v
+
+
 def validate_strain_matrix(value: Any, field: str = "E") -> np.ndarray:
     """E must be a finite, symmetric, positive-definite 3x3 matrix; returns it as an array."""
     try:
@@ -188,6 +220,12 @@ class Scenario(BaseModel):
     name: str = "scenario"
     initial_positions: tuple[tuple[float, float, float], ...] = Field(min_length=1)
     final: FinalShape | None = None
+    keyframes: tuple[Keyframe, ...] | None = Field(
+        None, description="a sequence of shapes, each reached from the previous (replaces final)"
+    )
+    obstacles: tuple[Obstacle, ...] = Field(
+        (), description="static boxes and vertical cylinders; references keep delta + r clear"
+    )
     trajectories: dict[str, str] | None = Field(
         None, description="one uav_trajectories poly7 CSV per drone: {cf1: path, ...}"
     )
@@ -211,6 +249,45 @@ class Scenario(BaseModel):
     _separation: SeparationReport | None = PrivateAttr(None)
     _planar: bool = PrivateAttr(False)
     _unsafe: tuple[str, Any, str] | None = PrivateAttr(None)
+    _clearance: ClearanceReport | None = PrivateAttr(None)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _keyframe_duration(cls, data: Any) -> Any:
+        """With keyframes, ``duration`` is their total (sum of segment times and holds)."""
+        if not isinstance(data, dict) or data.get("keyframes") is None:
+            return data
+        frames = data["keyframes"]
+        if not isinstance(frames, (list, tuple)) or not frames:
+            raise ScenarioError("keyframes", frames, "a non-empty list of keyframes")
+        if data.get("final") is not None:
+            raise ScenarioError("final", data["final"], "no value with keyframes (use one)")
+        for key in ("rotation", "translation"):
+            if data.get(key) is not None and any(float(x) for x in np.ravel(data[key])):
+                raise ScenarioError(
+                    key, data[key], "no value with keyframes (give it per keyframe)"
+                )
+        try:
+            total = sum(
+                float(f.get("duration")) + float(f.get("hold", 0.0) or 0.0)
+                for f in frames
+                if isinstance(f, dict)
+            )
+        except (TypeError, ValueError):
+            return data  # the keyframe's own validation names the field
+        if data.get("duration") is None:
+            return {**data, "duration": total}
+        try:
+            given = float(data["duration"])
+        except (TypeError, ValueError):
+            return data
+        if math.isfinite(total) and abs(given - total) > 1e-9 * max(1.0, total):
+            raise ScenarioError(
+                "duration",
+                data["duration"],
+                f"the keyframes' total {total:g} s (sum of durations and holds; leave it out)",
+            )
+        return data
 
     @field_validator("duration")
     @classmethod
@@ -270,11 +347,12 @@ class Scenario(BaseModel):
     def _check_plan(self, info: ValidationInfo) -> Scenario:
         if self.trajectories is not None:
             return self  # checked by _trajectory_files once the files are attached
-        if self.final is None:
+        if self.final is None and self.keyframes is None:
             raise ScenarioError(
                 "final",
                 None,
-                "a value: the deformation's final shape, or trajectories (one CSV per drone)",
+                "a value: the deformation's final shape, keyframes, or trajectories (one CSV "
+                "per drone)",
             )
         if self.relative is not None:
             raise ScenarioError(
@@ -291,9 +369,13 @@ class Scenario(BaseModel):
             )
         if not report.safe:
             i, j = report.closest_pairs[0]
+            where = "final"
+            if self.keyframes is not None:
+                mins = self.plan().segment_min_strains()
+                where = f"keyframes[{int(np.argmin(mins))}]"
             self._refuse_unsafe(
                 info,
-                "final",
+                where,
                 f"smallest principal strain {report.epsilon_min:.4g}",
                 f"strains >= 2(delta + r)/p_min = {report.epsilon_required:.4g}: "
                 f"{self.agents[i]} and {self.agents[j]} start {report.p_min:.4g} m apart but "
@@ -304,7 +386,26 @@ class Scenario(BaseModel):
             self._check_leaders()
         if self.arena is not None:
             self._check_arena()
+        if self.obstacles:
+            self._check_clearance(info)
         return self
+
+    def _check_clearance(self, info: ValidationInfo) -> None:
+        """Refuse a plan whose certified reference-to-obstacle distance drops below delta + r."""
+        rep = self.clearance()
+        if rep.safe:
+            return
+        assert rep.drone is not None and rep.obstacle is not None and rep.point is not None
+        self._refuse_unsafe(
+            info,
+            f"obstacles[{rep.obstacle}]",
+            f"{self.agents[rep.drone]}'s reference {rep.min_distance:.4g} m from "
+            f"{rep.obstacle_name} at t = {rep.t:.3f} s (at "
+            f"{np.round(rep.point, 3).tolist()} m; certified lower bound {rep.lower_bound:.4g} m)",
+            f"at least delta + r = {self.delta:g} + {self.radius:g} = {rep.required:.4g} m "
+            f"between every reference and every obstacle (short by "
+            f"{rep.required - rep.lower_bound:.4g} m)",
+        )
 
     @model_validator(mode="wrap")
     @classmethod
@@ -313,6 +414,12 @@ class Scenario(BaseModel):
         attach them to the validated model and check the plan they make."""
         if not isinstance(data, dict) or data.get("trajectories") is None:
             return handler(data)
+        if data.get("obstacles"):
+            raise ScenarioError(
+                "obstacles",
+                data["obstacles"],
+                "no obstacles with trajectories (the clearance certificate needs a deformation)",
+            )
         data, pieces = prepare_trajectory_fields(data)
         scen = handler(data)
         scen._pieces = tuple(pieces)
@@ -432,12 +539,49 @@ class Scenario(BaseModel):
         if self.trajectories is not None:
             return 2 if self._planar else 3
         pos = self.positions_array
-        if self.n_drones >= 3 and np.ptp(pos[:, 2]) < 1e-9 and self.final is not None:
-            e = self.final.matrix()
-            planar = abs(e[0, 2]) < 1e-12 and abs(e[1, 2]) < 1e-12 and abs(e[2, 2] - 1) < 1e-12
-            if planar and not any(self.rotation[:2]) and self.translation[2] == 0:
-                return 2
+        if self.n_drones >= 3 and np.ptp(pos[:, 2]) < 1e-9:
+            for frame in self.keyframe_list():
+                e = frame.matrix()
+                planar = abs(e[0, 2]) < 1e-12 and abs(e[1, 2]) < 1e-12 and abs(e[2, 2] - 1) < 1e-12
+                if not planar or any(frame.rotation[:2]) or frame.translation[2] != 0:
+                    return 3
+            return 2
         return 3
+
+    def keyframe_list(self) -> list[Keyframe]:
+        """The keyframes; a one-transition ``final`` is one keyframe (duration T, no hold)."""
+        if self.keyframes is not None:
+            return list(self.keyframes)
+        if self.final is None:
+            raise not_a_deformation("keyframes")
+        return [
+            Keyframe(
+                **self.final.model_dump(),
+                rotation=self.rotation,
+                translation=self.translation,
+                duration=self.duration,
+            )
+        ]
+
+    @property
+    def is_keyframed(self) -> bool:
+        """True for a scenario given as ``keyframes`` (flown by a KeyframedPlan)."""
+        return self.keyframes is not None
+
+    def clearance(self) -> ClearanceReport:
+        """The obstacle-clearance certificate of the plan (planner.clearance; deformations)."""
+        if self.trajectories is not None:
+            raise not_a_deformation("the obstacle-clearance certificate")
+        if self._clearance is None:
+            self._clearance = clearance_report(
+                self.plan(), list(self.obstacles), self.delta, self.radius
+            )
+        return self._clearance
+
+    @property
+    def obstacle_names(self) -> list[str]:
+        """Each obstacle's name (``obstacle<k>`` when it has none)."""
+        return obstacle_names(list(self.obstacles))
 
     @property
     def episode_time(self) -> float:
@@ -460,6 +604,8 @@ class Scenario(BaseModel):
             starts = np.array([p.start() for p in self._pieces])
             offsets = self.positions_array - starts if self.relative else np.zeros_like(starts)
             return TrajectoryPlan(self._pieces, offsets, self.t0, tuple(self.agents))
+        if self.keyframes is not None:
+            return self._keyframed_plan()
         assert self.final is not None
         angles, strains = self.final.decomposed()
         return DeformationPlan(
@@ -472,6 +618,33 @@ class Scenario(BaseModel):
             translation=np.asarray(self.translation, dtype=float),
             center=self.center_array,
         )
+
+    def _keyframed_plan(self) -> KeyframedPlan:
+        assert self.keyframes is not None
+        segs, t = [], self.t0
+        prev = (np.ones(3), np.zeros(3), np.zeros(3), np.zeros(3))  # strains, angles, R, d
+        for frame in self.keyframes:
+            angles, strains = frame.decomposed()
+            rot, trans = np.asarray(frame.rotation), np.asarray(frame.translation)
+            segs.append(
+                DeformationPlan(
+                    initial_positions=self.positions_array,
+                    final_strains=strains,
+                    final_angles=angles,
+                    duration=frame.duration,
+                    t0=t,
+                    rotation=rot,
+                    translation=trans,
+                    center=self.center_array,
+                    start_strains=prev[0],
+                    start_angles=prev[1],
+                    start_rotation=prev[2],
+                    start_translation=prev[3],
+                )
+            )
+            prev = (strains, angles, rot, trans)
+            t += frame.duration + frame.hold
+        return KeyframedPlan(tuple(segs), tuple(f.hold for f in self.keyframes))
 
     def plan(self) -> Plan:
         """The plan this scenario flies: a DeformationPlan, or a TrajectoryPlan (trajectories)."""
@@ -497,14 +670,21 @@ class Scenario(BaseModel):
         return sampled_separation(self.plan().positions, times, self.delta, self.radius)
 
     def final_principal_strains(self) -> np.ndarray:
-        """Final principal strains, descending (deformation)."""
-        if self.final is None:
+        """Final principal strains, descending (deformation; keyframes: the last one's)."""
+        if self.final is None and self.keyframes is None:
             raise not_a_deformation("final principal strains")
-        return principal_strains(self.final.matrix())
+        return principal_strains(self.keyframe_list()[-1].matrix())
 
     def replace(self, *, allow_unsafe: bool = False, **changes: Any) -> Scenario:
         """A validated copy with some fields changed (e.g. duration for a faster flight)."""
         data = self.model_dump()
+        if self.keyframes is not None and "keyframes" not in changes and "duration" in changes:
+            # keyframes: a new total duration scales every segment time and hold alike
+            scale = float(changes["duration"]) / self.duration
+            data["keyframes"] = [
+                {**f, "duration": f["duration"] * scale, "hold": f["hold"] * scale}
+                for f in data["keyframes"]
+            ]
         data.update(changes)
         return scenario_from_dict(data, allow_unsafe=allow_unsafe)
 
@@ -515,6 +695,11 @@ class Scenario(BaseModel):
         if self.trajectories is not None:  # fields of a deformation only (all at their default)
             for key in ("rotation", "translation", "center"):
                 data.pop(key, None)
+        if self.keyframes is not None:  # given per keyframe
+            for key in ("rotation", "translation"):
+                data.pop(key, None)
+        if not self.obstacles:
+            data.pop("obstacles", None)
         return yaml.safe_dump(_plain(data), sort_keys=False)
 
 
@@ -536,6 +721,18 @@ def _loc(loc: tuple) -> str:
     return out or "scenario"
 
 
+def _located(err: ScenarioError, loc: tuple) -> ScenarioError:
+    """A nested model's error with its place in the list: ``keyframes[1].duration``."""
+    if len(loc) < 2 or loc[0] not in ("keyframes", "obstacles") or not isinstance(loc[1], int):
+        return err
+    prefix = f"{loc[0]}[{loc[1]}]"
+    field = err.field
+    for head in ("final", "obstacle"):
+        if field == head or field.startswith(head + "."):
+            field = field[len(head) :].lstrip(".")
+    return type(err)(f"{prefix}.{field}" if field else prefix, err.value, err.expected)
+
+
 def scenario_from_dict(
     data: Any, source: str = "scenario", *, allow_unsafe: bool = False
 ) -> Scenario:
@@ -552,7 +749,7 @@ def scenario_from_dict(
         err = exc.errors()[0]
         inner = (err.get("ctx") or {}).get("error")
         if isinstance(inner, ScenarioError):
-            raise inner from None
+            raise _located(inner, tuple(err["loc"])) from None
         field = _loc(tuple(err["loc"]))
         if err["type"] == "extra_forbidden":
             raise ScenarioError(field, err.get("input"), "no such field (unknown key)") from None

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cdeform_env.common.errors import OptionError
+from cdeform_env.planner.keyframes import KeyframedPlan
 from cdeform_env.planner.plan import DeformationPlan
 from cdeform_env.planner.scenario import Scenario
 from cdeform_env.planner.trajectory import TrajectoryPlan
@@ -63,23 +64,16 @@ class PlanCache:
     for the env's lifetime (1 KB per second of flight at 50 Hz, independent of N).
     """
 
-    def __init__(self, plan: DeformationPlan | TrajectoryPlan, control_hz: int) -> None:
+    def __init__(
+        self, plan: DeformationPlan | KeyframedPlan | TrajectoryPlan, control_hz: int
+    ) -> None:
         self.plan = plan
         self.control_hz = int(control_hz)
         self._chunks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         if isinstance(plan, TrajectoryPlan):  # not affine in r0: (K, N, 9) sampled directly
             self._basis = None
             return
-        self._basis = DeformationPlan(
-            initial_positions=plan.center + np.vstack([np.zeros(3), np.eye(3)]),
-            final_strains=plan.final_strains,
-            final_angles=plan.final_angles,
-            duration=plan.duration,
-            t0=plan.t0,
-            rotation=plan.rotation,
-            translation=plan.translation,
-            center=plan.center,
-        )
+        self._basis = plan.with_positions(plan.center + np.vstack([np.zeros(3), np.eye(3)]))
         rel = plan.initial_positions - plan.center
         self._rel1 = np.hstack([rel, np.ones((len(rel), 1))])  # (N, 4)
 
