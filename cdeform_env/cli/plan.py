@@ -161,6 +161,42 @@ def _trajectory_rows(summary: dict[str, Any]) -> dict[str, str]:
 
 
 def _deformation_rows(summary: dict[str, Any]) -> dict[str, str]:
+    rows = _strain_rows(summary)
+    frames = summary["keyframes"]
+    if len(frames) > 1 or frames[0]["hold"]:
+        for f in frames:
+            rows[f"keyframe {f['index']} (t {f['t_start']:g} -> {f['t_reached']:g} s)"] = (
+                "strains "
+                + ", ".join(f"{x:.4g}" for x in f["principal_strains"])
+                + "; rotation "
+                + ", ".join(f"{x:.4g}" for x in f["rotation"])
+                + "; d "
+                + ", ".join(f"{x:.4g}" for x in f["translation"])
+                + f"; hold {f['hold']:g} s; segment min strain {f['segment_min_strain']:.4g} "
+                + ("ok" if f["segment_safe"] else "UNSAFE")
+            )
+    clear = summary.get("obstacle_clearance")
+    if clear is not None:
+        rows["obstacles"] = ", ".join(o["name"] for o in summary["obstacles"])
+        rows["obstacle clearance: min distance (m)"] = (
+            f"{clear['min_distance']:.4f} ({clear['drone']} to {clear['obstacle']} at t = "
+            f"{clear['time']:.3f} s)"
+        )
+        rows["obstacle clearance: certified lower bound (m)"] = (
+            f"{clear['lower_bound']:.4f} >= delta + r = {clear['required']:.4f}? "
+            + ("yes" if clear["safe"] else "NO")
+            + f" (margin {clear['margin']:+.4f})"
+        )
+        rows["obstacle clearance: method"] = (
+            f"sampled at {clear['n_samples']} times, speed bound {clear['speed_bound']:.3g} m/s, "
+            f"resolution {clear['resolution'] * 1e3:.3g} mm: true min >= sampled min - "
+            "resolution (distance is 1-Lipschitz)"
+        )
+    rows["safe"] = "yes" if summary["safe"] else "no"
+    return rows
+
+
+def _strain_rows(summary: dict[str, Any]) -> dict[str, str]:
     return {
         "n_drones": str(summary["n_drones"]),
         "duration T (s)": f"{summary['duration']:g}",
@@ -170,7 +206,7 @@ def _deformation_rows(summary: dict[str, Any]) -> dict[str, str]:
         "p_min (m)": "n/a" if summary["p_min"] is None else f"{summary['p_min']:.4f}",
         "closest pairs": ", ".join("-".join(p) for p in summary["closest_pairs"]) or "-",
         "p_min_required = 2(delta+r)/epsilon_min (m)": f"{summary['p_min_required']:.4f}",
-        "safe": "yes" if summary["safe"] else "no",
+        "inter-agent certificate": "safe" if summary["inter_agent_safe"] else "UNSAFE",
         "kinematic min duration T* (s)": f"{summary['min_duration']:.3f}",
         "final principal strains": ", ".join(
             f"{x:.4g}" for x in summary["final"]["principal_strains"]

@@ -31,8 +31,9 @@ __all__ = [
     "to_jsonable",
 ]
 
-#: Kinds an event may have. "collision" names the other drone; the others end a drone's flight.
-EVENT_KINDS = ("collision", "crash", "tilt", "out_of_arena")
+#: Kinds an event may have. "collision" names the other drone, "obstacle" the obstacle touched;
+#: the others end a drone's flight.
+EVENT_KINDS = ("collision", "crash", "tilt", "out_of_arena", "obstacle")
 #: Arrays stored in trajectory.npz besides the JSON strings "events" and "meta".
 ARRAY_FIELDS = ("t", "agents", "position", "reference", "estimate", "velocity", "action", "alive")
 _VECTOR_FIELDS = ("position", "reference", "estimate", "velocity")

@@ -24,8 +24,10 @@ Safety:
 - ``min_clearance`` (m) = min_separation - 2 r: the gap between the drones' balls (< 0: overlap).
 - ``collisions``: number of distinct unordered pairs {agent, other} with a "collision" event (a
   pair counted once however many steps or reports it takes; other = None counts per agent).
-- ``crashes``: number of "crash", "tilt" and "out_of_arena" events, each (agent, kind) once;
-  ``crashed_agents`` the sorted names of the agents concerned.
+- ``crashes``: number of "crash", "tilt", "out_of_arena" and "obstacle" events, each (agent,
+  kind) once; ``crashed_agents`` the sorted names of the agents concerned.
+- ``obstacle_hits``: number of agents that ended touching an obstacle ("obstacle" events, each
+  agent once; also counted in ``crashes``, so an entry with one fails).
 
 Formation:
 
@@ -74,7 +76,7 @@ CONTAINMENT_TOL = 1e-9
 _KDTREE_MIN_AGENTS = 64
 #: Pair-samples per chunk of the all-pairs search (bounds its memory to ~ 24 bytes each).
 _CHUNK_ELEMENTS = 250_000
-CRASH_KINDS = ("crash", "tilt", "out_of_arena")
+CRASH_KINDS = ("crash", "tilt", "out_of_arena", "obstacle")
 
 #: name -> (unit, one-line description): the table shown by reports and leaderboards.
 METRICS: dict[str, tuple[str, str]] = {
@@ -91,8 +93,9 @@ METRICS: dict[str, tuple[str, str]] = {
     "min_separation_time": ("s", "when the smallest distance happened"),
     "min_clearance": ("m", "min_separation - 2r (negative: the balls overlap)"),
     "collisions": ("count", "distinct pairs that collided"),
-    "crashes": ("count", "crash / tilt / out-of-arena events, one per (agent, kind)"),
-    "crashed_agents": ("", "agents lost to a crash, tilt or leaving the arena"),
+    "crashes": ("count", "crash / tilt / out-of-arena / obstacle events, one per (agent, kind)"),
+    "crashed_agents": ("", "agents lost to a crash, tilt, leaving the arena or an obstacle"),
+    "obstacle_hits": ("count", "agents that ended touching an obstacle"),
     "containment": ("fraction", "share of follower-samples inside the leaders' simplex"),
     "control_effort": ("action²", "mean |action|² over live agent-samples"),
     "duration": ("s", "t[-1] - t[0]"),
@@ -130,6 +133,7 @@ class Scorecard:
     collisions: int
     crashes: int
     crashed_agents: list[str] = field(default_factory=list)
+    obstacle_hits: int = 0
     containment: float | None = None
     control_effort: float | None = None
     duration: float = 0.0
@@ -278,6 +282,7 @@ def compute_scorecard(rec: Recording) -> Scorecard:
         collisions=collisions,
         crashes=crashes,
         crashed_agents=crashed,
+        obstacle_hits=len({e["agent"] for e in rec.events if e["kind"] == "obstacle"}),
         containment=containment,
         control_effort=effort,
         duration=float(rec.t[-1] - rec.t[0]),

@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from cdeform_env.outputs.figures import new_figure, save_figure
+from cdeform_env.planner.keyframes import DEFORMATION_PLANS, KeyframedPlan, segments_of
 from cdeform_env.planner.plan import DeformationPlan
 from cdeform_env.planner.trajectory import not_a_deformation
 
@@ -72,7 +73,7 @@ def _time_title(plan: DeformationPlan, t: float) -> str:
 
 def _finite_strain_note(plan: DeformationPlan) -> str:
     """A caveat that these strains are finite, naming the plan's largest compression/stretch."""
-    eps = np.asarray(plan.final_strains, dtype=float)
+    eps = np.concatenate([np.r_[s.start_strains, s.final_strains] for s in segments_of(plan)])
     comp = 100.0 * (1.0 - float(eps.min()))
     stretch = 100.0 * (float(eps.max()) - 1.0)
     parts = []
@@ -93,7 +94,12 @@ DEFAULT_FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
 def default_mohr_times(plan: DeformationPlan) -> list[float]:
-    """t0 + f T for f in DEFAULT_FRACTIONS: the times of `cdeform plan --mohr` and the report."""
+    """t0 + f T for f in DEFAULT_FRACTIONS: the times of `cdeform plan --mohr` and the report.
+
+    A keyframed plan: t0 and the time each keyframe is reached.
+    """
+    if isinstance(plan, KeyframedPlan):
+        return [plan.t0] + [reached for _, reached, _ in plan.keyframe_times()]
     return [plan.t0 + f * plan.duration for f in DEFAULT_FRACTIONS]
 
 
@@ -128,7 +134,7 @@ def mohr_figure(
     the legend sit in a band above the panels, the finite-strain note in a band below them; both
     bands are measured, so the note never covers the axis labels and the legend fits the width.
     """
-    if not isinstance(plan, DeformationPlan):
+    if not isinstance(plan, DEFORMATION_PLANS):
         raise not_a_deformation("Mohr circles")
     times = default_mohr_times(plan) if times is None else [float(t) for t in times]
     if not times:

@@ -55,6 +55,8 @@ EXTRA_CAPTIONS = {
     "(principal strains ε1 ≥ ε2 ≥ ε3; dots: the world x, y, z directions)",
     "strain_history.png": "Planned principal strains ε1 ≥ ε2 ≥ ε3 and shear-deformation angles "
     "φ, θ, ψ over time along the minimum-jerk β(τ)",
+    "passage.png": "Top and side views of the obstacles with the formation at t0 and at each "
+    "keyframe (discs r, dotted rings δ + r) and the certified closest approach",
     "formation.png": "Initial and final formation, the strain ellipsoid (the image of a sphere at "
     "the centroid) and the closest pairs",
     "flight.gif": "Animation of the flight: drones (dots), their references (rings), trails",

@@ -29,7 +29,9 @@ from cdeform_env.outputs.figures import (
     save_figure,
 )
 from cdeform_env.outputs.mohr import plot_mohr
+from cdeform_env.outputs.passage_plots import keyframed_history_figure, plot_passage
 from cdeform_env.planner.deformation import min_jerk, rotation_321
+from cdeform_env.planner.keyframes import KeyframedPlan
 from cdeform_env.planner.plan import DeformationPlan
 from cdeform_env.planner.safety import closest_pairs
 from cdeform_env.planner.scenario import Scenario
@@ -64,6 +66,8 @@ def strain_history_figure(plan: DeformationPlan) -> Figure:
     beta(1/2) = 1/2 is marked at T/2. The strains keep their order at every time (each moves
     from 1 along the same beta), so eps_k(t) is the k-th largest at all t.
     """
+    if isinstance(plan, KeyframedPlan):
+        return keyframed_history_figure(plan)
     if not isinstance(plan, DeformationPlan):
         raise not_a_deformation("the strain history")
     T, t0 = plan.duration, plan.t0
@@ -371,6 +375,8 @@ def _formation_3d(scenario: Scenario) -> Figure:
 def teaching_figures(scenario: Scenario, out_dir: str | Path) -> list[Path]:
     """Write mohr.png (`default_mohr_times`), strain_history.png and formation.png; their paths.
 
+    With obstacles or keyframes, also passage.png (top and side views, passage_plots).
+
     mohr.png is the very figure of `cdeform plan <scenario> --mohr` (without --at). A trajectory
     scenario has no strain to teach: ScenarioError (``fly_and_report`` skips these figures).
     """
@@ -379,8 +385,11 @@ def teaching_figures(scenario: Scenario, out_dir: str | Path) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plan = scenario.plan()
-    return [
+    paths = [
         plot_mohr(plan, None, out / "mohr.png"),
         plot_strain_history(plan, out / "strain_history.png"),
         plot_formation(scenario, out / "formation.png"),
     ]
+    if scenario.obstacles or scenario.is_keyframed:
+        paths.append(plot_passage(scenario, out / "passage.png"))
+    return paths

@@ -1,7 +1,10 @@
 """The numbers of a scenario's plan as one JSON-ready mapping (`cdeform plan --json`, reports).
 
-A deformation reports its safety certificate (eps_min, p_min, p_min_required), final shape and
-per-time strains. A trajectory scenario has no certificate (it needs a homogeneous
+A deformation reports its safety certificate (eps_min, p_min, p_min_required), its keyframes
+(one for a ``final:`` scenario) with each segment's strain verdict, the obstacle-clearance
+certificate (``obstacle_clearance``: minimum reference-to-obstacle distance, its certified lower
+bound, drone, obstacle, time and method; None without obstacles), final shape and per-time
+strains. A trajectory scenario has no certificate (it needs a homogeneous
 deformation): it reports the sampled separation instead (``separation``: the smallest distance
 between two references over [t0, t0 + T], when and which pair, how densely it was sampled) and
 its files, with positions, velocities and accelerations at the sample times.
@@ -14,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from cdeform_env.planner.deformation import principal_strains
 from cdeform_env.planner.plan import FIRMWARE_A_MAX, FIRMWARE_V_MAX
 from cdeform_env.planner.poly7 import FIRMWARE_MAX_PIECES
 from cdeform_env.planner.scenario import Scenario
@@ -50,8 +54,10 @@ def plan_summary(
     plan = scenario.plan()
     report = scenario.safety()
     agents = scenario.agents
-    final_e = scenario.final.matrix()
-    angles, _ = scenario.final.decomposed()
+    last = scenario.keyframe_list()[-1]
+    final_e = last.matrix()
+    angles, _ = last.decomposed()
+    clearance = _clearance(scenario)
     out: dict[str, Any] = {
         "scenario": scenario.name,
         "kind": "deformation",
@@ -68,11 +74,18 @@ def plan_summary(
         "p_min": report.p_min if np.isfinite(report.p_min) else None,
         "p_min_required": report.p_min_required,
         "closest_pairs": [[agents[i], agents[j]] for i, j in report.closest_pairs],
-        "safe": report.safe,
+        "safe": report.safe and (clearance is None or clearance["safe"]),
+        "inter_agent_safe": report.safe,
         "unsafe_reason": scenario.unsafe_reason,
         "min_duration": plan.min_duration(v_max, a_max),
         "kinematic_limits": {"v_max": v_max, "a_max": a_max},
         "leaders": list(scenario.leaders) if scenario.leaders else None,
+        "keyframes": _keyframes(scenario, report.epsilon_required),
+        "obstacles": [
+            {"name": name, **o.model_dump(exclude_none=True, exclude={"name"})}
+            for name, o in zip(scenario.obstacle_names, scenario.obstacles, strict=True)
+        ],
+        "obstacle_clearance": clearance,
         "final": {
             "principal_strains": _vec(scenario.final_principal_strains()),
             "angles": _vec(angles),
@@ -81,6 +94,59 @@ def plan_summary(
         "samples": _samples(plan, agents, times, deformation=True),
     }
     return out
+
+
+def _keyframes(scenario: Scenario, eps_required: float) -> list[dict[str, Any]]:
+    """Each keyframe: its shape, motion and times, and its segment's strain certificate."""
+    from cdeform_env.planner.keyframes import segments_of
+
+    out = []
+    frames = scenario.keyframe_list()
+    hold = 0.0
+    for k, (frame, seg) in enumerate(zip(frames, segments_of(scenario.plan()), strict=True)):
+        angles, _ = frame.decomposed()
+        hold = frame.hold
+        out.append(
+            {
+                "index": k,
+                "principal_strains": _vec(principal_strains(frame.matrix())),
+                "angles": _vec(angles),
+                "rotation": _vec(frame.rotation),
+                "translation": _vec(frame.translation),
+                "duration": frame.duration,
+                "hold": hold,
+                "t_start": seg.t0,
+                "t_reached": seg.end_time,
+                "segment_min_strain": seg.min_strain(),
+                "segment_safe": bool(seg.min_strain() >= eps_required - 1e-12),
+            }
+        )
+    return out
+
+
+def _clearance(scenario: Scenario) -> dict[str, Any] | None:
+    """The obstacle-clearance certificate as JSON (None without obstacles)."""
+    if not scenario.obstacles:
+        return None
+    from cdeform_env.planner.clearance import METHOD
+
+    rep = scenario.clearance()
+    assert rep.drone is not None
+    return {
+        "min_distance": rep.min_distance,
+        "lower_bound": rep.lower_bound,
+        "required": rep.required,
+        "margin": rep.margin,
+        "drone": scenario.agents[rep.drone],
+        "obstacle": rep.obstacle_name,
+        "time": rep.t,
+        "point": _vec(rep.point),
+        "safe": rep.safe,
+        "resolution": rep.resolution,
+        "speed_bound": rep.speed_bound,
+        "n_samples": rep.n_samples,
+        "method": METHOD,
+    }
 
 
 def _trajectory_summary(

@@ -1,9 +1,11 @@
 """Which live drones end their episode this step, and why.
 
 Kinds, in order of precedence: ``"collision"`` (PyBullet contact between two live drones: both
-end, each naming the other), ``"crash"`` (contact with the ground, or a non-finite state),
-``"tilt"`` (body z axis more than ``max_tilt`` from vertical), ``"out_of_arena"`` (centre outside
-the scenario's arena box, if it has one).
+end, each naming the other), ``"obstacle"`` (contact with one of the scenario's obstacles:
+reported like a crash, naming the obstacle; see flight/physics/obstacles.py), ``"crash"``
+(contact with the ground, or a non-finite state), ``"tilt"`` (body z axis more than
+``max_tilt`` from vertical), ``"out_of_arena"`` (centre outside the scenario's arena box, if it
+has one).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numpy as np
 
 __all__ = ["EVENT_KINDS", "arena_box", "detect_events"]
 
-EVENT_KINDS = ("collision", "crash", "tilt", "out_of_arena")
+EVENT_KINDS = ("collision", "crash", "tilt", "out_of_arena", "obstacle")
 
 
 def detect_events(
@@ -23,14 +25,16 @@ def detect_events(
     contacts: list[tuple[int, int]],
     box: tuple[np.ndarray, np.ndarray],
     cos_max_tilt: float,
+    obstacle_hits: np.ndarray | None = None,
 ) -> dict[int, tuple[str, int]]:
     """``{drone: (kind, other drone or -1)}`` for the live drones that end now (usually empty).
 
     ``position`` (N, 3), ``rotation`` (N, 3, 3) body to world, ``alive`` (N,) bool, ``ground``
     (N,) bool ground contacts, ``contacts`` drone pairs in contact, ``box`` = (centre,
     half-size) of the arena (half-size inf without one; see :func:`arena_box`), ``cos_max_tilt``
-    the cosine of the tilt limit (body z . world z below it: tilted). A non-finite position is a
-    crash.
+    the cosine of the tilt limit (body z . world z below it: tilted), ``obstacle_hits`` (N,) the
+    index of an obstacle each drone touches (-1: none; the event's other is that index). A
+    non-finite position is a crash.
     """
     d = np.subtract(position, box[0])
     np.abs(d, out=d)
@@ -39,13 +43,18 @@ def detect_events(
     bad = np.logical_or(ground, tilted, out=tilted)
     bad |= ~inside
     bad &= alive
-    if not contacts and not np.logical_or.reduce(bad, axis=None):
+    hit = obstacle_hits is not None and bool((obstacle_hits >= 0).any())
+    if not contacts and not hit and not np.logical_or.reduce(bad, axis=None):
         return {}
     out: dict[int, tuple[str, int]] = {}
     for i, j in contacts:
         if alive[i] and alive[j]:
             out.setdefault(i, ("collision", j))
             out.setdefault(j, ("collision", i))
+    if hit:
+        assert obstacle_hits is not None
+        for i in np.flatnonzero((obstacle_hits >= 0) & alive).tolist():
+            out.setdefault(i, ("obstacle", int(obstacle_hits[i])))
     for i in np.flatnonzero(bad).tolist():
         if i in out:
             continue

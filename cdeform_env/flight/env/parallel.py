@@ -6,10 +6,10 @@ the modules it composes (actions, observation, rewards, events, reference, the o
 
 Agents ``cf1 ... cfN`` start level and at hover speed on the reference at t = 0 (the initial
 formation) and fly until ``Scenario.episode_time`` (t0 + T + hold: truncation) unless they end
-earlier (termination; see events.py: collision, crash, tilt, out_of_arena). An agent that ends
-leaves ``env.agents``; its body is parked far outside the arena with its motors off, so it
-exerts no forces and touches nothing. Its entries in :meth:`snapshot` / :meth:`true_positions`
-stay frozen at the values of its last step.
+earlier (termination; see events.py: collision, obstacle, crash, tilt, out_of_arena). An
+agent that ends leaves ``env.agents``; its body is parked far outside the arena with its motors
+off, so it exerts no forces and touches nothing. Its entries in :meth:`snapshot` /
+:meth:`true_positions` stay frozen at the values of its last step.
 
 For the rest of the project: ``env.scenario``, ``env.plan``, ``env.options`` (EnvOptions),
 ``env.drone_model``, ``env.control_dt``, ``env.t``, ``env.obs_layout``, ``env.action_layout``,
@@ -20,7 +20,8 @@ Actions for agents that already ended are ignored; unknown names, missing live a
 shapes and non-finite values raise ValueError (actions.parse_actions). ``infos[agent]`` holds
 ``t``, ``tracking_error`` (true, m), ``nearest_distance`` (true distance to the nearest live
 drone, inf when alone), ``position`` (true, (3,)), ``event`` (None or the kind that ended the
-agent) and ``other`` (the other agent of a collision, else None).
+agent) and ``other`` (the other agent of a collision, the obstacle's name for ``obstacle``,
+else None).
 """
 
 from __future__ import annotations
@@ -120,7 +121,9 @@ class CdeformParallelEnv(ParallelEnv):
             downwash=opt.downwash,
             motor_lag=opt.motor_lag,
             gui=gui,
+            obstacles=scen.obstacles,
         )
+        self._obstacle_names = scen.obstacle_names
         self._rng = np.random.default_rng()
         self._step_count = 0
         self._ready = False
@@ -212,7 +215,7 @@ class CdeformParallelEnv(ParallelEnv):
 
         world, was_alive = self._world, self._alive
         state = world.state()
-        ground, pairs = world.contacts()
+        ground, pairs, hits = world.contact_report()
         ended = detect_events(
             state.position,
             state.rotation,
@@ -221,6 +224,7 @@ class CdeformParallelEnv(ParallelEnv):
             pairs,
             self._box,
             self._cos_max_tilt,
+            hits,
         )
         near = knn(state.position, was_alive, self._k_near)
         self._nearest = _nearest(near)
@@ -249,7 +253,7 @@ class CdeformParallelEnv(ParallelEnv):
                         "t": t,
                         "agent": names[i],
                         "kind": kind,
-                        "other": names[other] if other >= 0 else None,
+                        "other": self._other_name(kind, other),
                     }
                 )
             terms = {a: i in ended for a, i in zip(live, idx, strict=True)}
@@ -374,6 +378,12 @@ class CdeformParallelEnv(ParallelEnv):
         }
 
     # ------------------------------------------------------------------ internals
+    def _other_name(self, kind: str, other: int) -> str | None:
+        """What an event names: the other drone of a collision, the obstacle touched."""
+        if other < 0:
+            return None
+        return self._obstacle_names[other] if kind == "obstacle" else self.possible_agents[other]
+
     def _check_agent(self, agent: str) -> str:
         if agent not in self._index:
             raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
@@ -478,7 +488,6 @@ class CdeformParallelEnv(ParallelEnv):
                 }
                 for a, e, d, x in zip(agents, err, near, pos, strict=True)
             }
-        names = self.possible_agents
         out = {}
         for a, i in zip(agents, idx, strict=True):
             ev = ended.get(i) if ended else None
@@ -488,7 +497,7 @@ class CdeformParallelEnv(ParallelEnv):
                 "nearest_distance": near[i],
                 "position": pos[i],
                 "event": None if ev is None else ev[0],
-                "other": None if ev is None or ev[1] < 0 else names[ev[1]],
+                "other": None if ev is None else self._other_name(*ev),
             }
         return out
 

@@ -32,6 +32,9 @@ Design notes
   the ground, still colliding with everything (a crashed drone is a physical obstacle), and they
   produce no downwash on others. :meth:`PhysicsWorld.park` moves chosen drones out of the way
   (e.g. onto the ground far from the formation) at rest with motors stopped.
+- Obstacles (``obstacles``, the scenario's boxes and cylinders) are static bodies built once
+  by physics/obstacles.py (which documents the shapes and the contact test);
+  :meth:`PhysicsWorld.contact_report` says which drone touches which.
 - Pickling never carries the PyBullet client id: unpickling connects a new DIRECT client,
   builds new bodies and restores positions, orientations, velocities, rpm and the randomised
   mass / kf (docs/reference.md §4: SuperSuit copies envs with cloudpickle).
@@ -40,6 +43,7 @@ Design notes
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -53,8 +57,10 @@ from cdeform_env.flight.physics.bodies import (
     connect,
     create_drone_bodies,
 )
+from cdeform_env.flight.physics.obstacles import create_obstacle_bodies
 from cdeform_env.flight.physics.render import Renderer
 from cdeform_env.flight.physics.state import QUAT_TO_ROT, FlightView, WorldState, freeze
+from cdeform_env.planner.obstacles import Obstacle
 
 __all__ = ["PhysicsWorld"]
 
@@ -87,6 +93,7 @@ class PhysicsWorld:
         motor_lag: bool = False,
         gui: bool = False,
         aero_hz: int = 100,
+        obstacles: Sequence[Obstacle] = (),
     ) -> None:
         if int(n_drones) != n_drones or n_drones < 1:
             raise ValueError(f"n_drones must be a positive integer, got {n_drones!r}")
@@ -113,10 +120,15 @@ class PhysicsWorld:
             self.body_ids: tuple[int, ...] = tuple(
                 create_drone_bodies(self._cid, self.model, self.n_drones, visual=self.gui)
             )
+            self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
+            self.obstacle_ids: tuple[int, ...] = tuple(
+                create_obstacle_bodies(self._cid, self.obstacles, visual=self.gui)
+            )
         except BaseException:
             self.close()
             raise
         self._index_of = {b: i for i, b in enumerate(self.body_ids)}
+        self._obstacle_of = {b: k for k, b in enumerate(self.obstacle_ids)}
         n = self.n_drones
         self._mass_scale = np.ones(n)
         self._kf = np.full(n, self.model.kf)
@@ -560,12 +572,19 @@ class PhysicsWorld:
 
     def contacts(self) -> tuple[np.ndarray, list[tuple[int, int]]]:
         """:meth:`ground_contacts` and :meth:`drone_contacts` from one getContactPoints call."""
+        ground, pairs, _ = self.contact_report()
+        return ground, pairs
+
+    def contact_report(self) -> tuple[np.ndarray, list[tuple[int, int]], np.ndarray]:
+        """Ground contacts (N,) bool, drone pairs in contact and, per drone, the index of an
+        obstacle it touches (N,) int (-1: none), all from one getContactPoints call."""
         cid = self._check_open()
         ground = np.zeros(self.n_drones, dtype=bool)
+        hits = np.full(self.n_drones, -1, dtype=int)
         points = p.getContactPoints(physicsClientId=cid)
         if not points:
-            return ground, []
-        plane, index_of = self.plane_id, self._index_of
+            return ground, [], hits
+        plane, index_of, obstacle_of = self.plane_id, self._index_of, self._obstacle_of
         pairs = set()
         for c in points:
             a, b = c[1], c[2]
@@ -575,9 +594,15 @@ class PhysicsWorld:
                     ground[i] = True
                 continue
             i, j = index_of.get(a), index_of.get(b)
-            if i is not None and j is not None and i != j:
-                pairs.add((i, j) if i < j else (j, i))
-        return ground, sorted(pairs)
+            if i is not None and j is not None:
+                if i != j:
+                    pairs.add((i, j) if i < j else (j, i))
+                continue
+            k = obstacle_of.get(b if i is not None else a)
+            drone = i if i is not None else j
+            if k is not None and drone is not None and hits[drone] < 0:
+                hits[drone] = k
+        return ground, sorted(pairs), hits
 
     def render(
         self,
@@ -643,6 +668,7 @@ class PhysicsWorld:
                 "downwash": self.downwash,
                 "motor_lag": self.motor_lag,
                 "aero_hz": self.aero_hz,
+                "obstacles": self.obstacles,
             },
             "position": st.position.copy(),
             "quaternion": st.quaternion.copy(),

@@ -35,9 +35,11 @@ from cdeform_env.outputs.export.polynomials import (
     FloatArray,
     PolyTrajectory,
     copy_trajectory_plan,
+    fit_keyframed_plan,
     fit_plan,
     is_affine_in_beta,
 )
+from cdeform_env.planner.keyframes import KeyframedPlan
 from cdeform_env.planner.plan import DeformationPlan
 from cdeform_env.planner.safety import closest_pairs
 from cdeform_env.planner.scenario import Plan, Scenario
@@ -211,6 +213,20 @@ def _readme(
             f"shear angles {_round(plan.final_angles)} rad; minimum-jerk beta(tau) over "
             f"T = {T:g} s."
         )
+        if isinstance(plan, KeyframedPlan):
+            frames = "; ".join(
+                f"keyframe {k}: strains {_round(np.sort(seg.final_strains)[::-1])}, rotation "
+                f"{_round(seg.rotation)} rad, d = {_round(seg.translation)} m, reached at "
+                f"t = {reached:g} s, held {hold_end - reached:g} s"
+                for k, (seg, (_, reached, hold_end)) in enumerate(
+                    zip(plan.segments, plan.keyframe_times(), strict=True)
+                )
+            )
+            what_plan = (
+                f"- The plan: {len(plan.segments)} keyframes, each reached from the previous "
+                f"along the minimum-jerk beta (at rest at every keyframe), centre c = "
+                f"{_round(plan.center)} m, T = {T:g} s in all: {frames}."
+            )
         margins = (
             f"- Safety margins of the plan: tracking bound delta = {scenario.delta:g} m and drone "
             f"radius r = {scenario.radius:g} m (initial p_min = {scenario.safety().p_min:.3f} m, "
@@ -347,7 +363,14 @@ def export_scenario(
     out_dir = Path(out_dir)
     _check_out_dir(out_dir)
     plan = scenario.plan()
-    if isinstance(plan, DeformationPlan):
+    if isinstance(plan, KeyframedPlan):
+        trajs = fit_keyframed_plan(
+            plan, max_error=max_error, max_pieces=max_pieces, agents=scenario.agents
+        )
+        exact = all(is_affine_in_beta(s) for s in plan.segments) and all(
+            t.n_pieces == len(plan.segments) + sum(h > 0 for h in plan.holds) for t in trajs
+        )
+    elif isinstance(plan, DeformationPlan):
         trajs = fit_plan(plan, max_error=max_error, max_pieces=max_pieces, agents=scenario.agents)
         exact = all(t.n_pieces == 1 for t in trajs) and is_affine_in_beta(plan)
     else:

@@ -19,6 +19,11 @@ for uncompressed pieces) until the largest deviation from the plan over 50 sampl
 below max_error; otherwise ExportError names the drone, the best error and the limit. Because
 the path depends on tau only, the error does not depend on T.
 
+A KeyframedPlan is fitted segment by segment (``fit_keyframed_plan``): each segment as above
+(its own exact quintic or fewest fitted pieces), each non-zero hold one constant piece. Every
+segment ends at rest, so the joined trajectory stays C2. The pieces of a drone must total at
+most max_pieces; otherwise ExportError names the drone and what each segment needs.
+
 A TrajectoryPlan (a scenario of CSV trajectories) is not fitted: ``copy_trajectory_plan``
 writes its own pieces, shifted to absolute positions (error 0; at most max_pieces per drone).
 """
@@ -34,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from cdeform_env.common.errors import ExportError, ScenarioError
 from cdeform_env.planner.deformation import min_jerk
+from cdeform_env.planner.keyframes import KeyframedPlan
 from cdeform_env.planner.plan import DeformationPlan
 from cdeform_env.planner.poly7 import AXES, DEGREE, FIRMWARE_MAX_PIECES, polyval, read_poly7_csv
 from cdeform_env.planner.trajectory import TrajectoryPlan
@@ -44,6 +50,7 @@ __all__ = [
     "HEADER",
     "PolyTrajectory",
     "copy_trajectory_plan",
+    "fit_keyframed_plan",
     "fit_plan",
     "is_affine_in_beta",
     "read_trajectory_csv",
@@ -164,12 +171,13 @@ def _max_error(plan: DeformationPlan, coeffs: FloatArray, durations: FloatArray)
 
 
 def is_affine_in_beta(plan: DeformationPlan) -> bool:
-    """True when Q(beta) = I + beta (Q_f - I): every drone then moves on a straight line."""
-    t = plan.t0 + plan.duration * np.array([0.1, 0.25, 0.5, 0.75, 0.9, 1.0])
+    """True when Q(beta) = Q_0 + beta (Q_f - Q_0) (Q_0 = I from the identity): every drone then
+    moves on a straight line (a keyframe segment may start from another shape)."""
+    t = plan.t0 + plan.duration * np.array([0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 1.0])
     s = plan.sample(t)
-    qf = s.Q[-1]
+    q0, qf = s.Q[0], s.Q[-1]
     beta = min_jerk(s.tau)[0][:, None, None]
-    lin = np.eye(3) + beta * (qf - np.eye(3))
+    lin = q0 + beta * (qf - q0)
     return bool(np.abs(s.Q - lin).max() <= EXACT_TOL * max(1.0, float(np.abs(qf).max())))
 
 
@@ -262,6 +270,56 @@ def fit_plan(
         traj = PolyTrajectory(names[i], np.full(n, plan.duration / n), full, err_i)
         _check_knots(plan, traj, i)
         out.append(traj)
+    return out
+
+
+def fit_keyframed_plan(
+    plan: KeyframedPlan,
+    *,
+    max_error: float = 1e-3,
+    max_pieces: int = FIRMWARE_MAX_PIECES,
+    agents: Sequence[str] | None = None,
+) -> list[PolyTrajectory]:
+    """Pieces of a keyframed plan: each segment fitted alone, a constant piece per hold."""
+    names = list(agents) if agents is not None else [f"cf{i + 1}" for i in range(plan.n_drones)]
+    n_holds = sum(1 for h in plan.holds if h > 0)
+    budget = max_pieces - n_holds - (len(plan.segments) - 1)  # what one segment may take at most
+    if budget < 1:
+        raise ExportError(
+            f"keyframes: {len(plan.segments)} segments and {n_holds} holds need at least "
+            f"{len(plan.segments) + n_holds} pieces per drone, more than max_pieces = {max_pieces}"
+        )
+    fits = []
+    for k, seg in enumerate(plan.segments):
+        try:
+            fits.append(fit_plan(seg, max_error=max_error, max_pieces=budget, agents=names))
+        except ExportError as exc:
+            raise ExportError(f"keyframes[{k}] (segment {k}): {exc}") from None
+    out = []
+    for i, name in enumerate(names):
+        durations, coeffs, err = [], [], 0.0
+        counts = []
+        for k, seg in enumerate(plan.segments):
+            traj = fits[k][i]
+            durations.append(traj.durations)
+            coeffs.append(traj.coeffs)
+            counts.append(traj.n_pieces)
+            err = max(err, traj.max_error)
+            if plan.holds[k] > 0:
+                rest = np.zeros((1, 4, DEGREE + 1))
+                rest[0, :3, 0] = seg.positions(seg.end_time)[i]
+                durations.append(np.array([plan.holds[k]]))
+                coeffs.append(rest)
+        total = sum(len(d) for d in durations)
+        if total > max_pieces:
+            need = ", ".join(f"segment {k}: {n}" for k, n in enumerate(counts))
+            worst = int(np.argmax(counts))
+            raise ExportError(
+                f"{name}: {total} pieces ({need}; {n_holds} hold pieces) exceed max_pieces = "
+                f"{max_pieces} within {max_error * 1e3:.4g} mm; segment {worst} needs the most: "
+                "give it fewer strain/rotation changes, split differently or raise max_error"
+            )
+        out.append(PolyTrajectory(name, np.concatenate(durations), np.concatenate(coeffs), err))
     return out
 
 

@@ -1,0 +1,177 @@
+"""Teaching figures of keyframed plans and obstacles: strain history over the keyframes, and top
+and side views of the walls with the formation over time.
+
+`keyframed_history_figure` plots the principal strains (eps1 >= eps2 >= eps3 at every time) and
+shear angles of a KeyframedPlan, with each keyframe's segment and hold marked. `passage_figure`
+draws the obstacles (boxes as the outline of their projection, cylinders as circles from above
+and rectangles from the side) with the team at t0 and at each keyframe: drones as radius-r
+discs, a dotted ring at delta + r (what the clearance certificate keeps outside every
+obstacle), the reference paths, and the certified closest approach marked.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle as CirclePatch
+from matplotlib.patches import Polygon, Rectangle
+from scipy.spatial import ConvexHull
+
+from cdeform_env.outputs.figures import LABEL_BOX, new_figure, save_figure
+from cdeform_env.planner.keyframes import KeyframedPlan
+from cdeform_env.planner.obstacles import Obstacle
+from cdeform_env.planner.scenario import Scenario
+from cdeform_env.planner.trajectory import not_a_deformation
+
+__all__ = ["keyframed_history_figure", "passage_figure", "plot_passage", "snapshot_times"]
+
+_STRAIN_COLORS = ("tab:red", "tab:blue", "tab:green")
+_ANGLE_NAMES = ("φ", "θ", "ψ")
+_ANGLE_STYLES = ("-", "--", "-.")
+_OBSTACLE_FACE = (0.55, 0.55, 0.6, 0.55)
+
+
+def keyframed_history_figure(plan: KeyframedPlan) -> Figure:
+    """Principal strains (top) and shear angles (bottom) vs time across every keyframe."""
+    D, t0 = plan.duration, plan.t0
+    t = np.linspace(min(0.0, t0), plan.end_time + 0.1 * D, 900)
+    smp = plan.sample(t)
+    fig = new_figure((7.8, 6.2))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for k in range(3):
+        ax1.plot(t, smp.strains[:, k], color=_STRAIN_COLORS[k], lw=1.6, label=f"ε{k + 1}")
+        ax2.plot(
+            t, smp.angles[:, k], color="0.25", ls=_ANGLE_STYLES[k], lw=1.4, label=_ANGLE_NAMES[k]
+        )
+    ax1.axhline(
+        plan.min_strain(), color="k", lw=0.8, ls="--", label=f"smallest {plan.min_strain():.3g}"
+    )
+    for ax in (ax1, ax2):
+        for n, (start, reached, hold_end) in enumerate(plan.keyframe_times()):
+            ax.axvspan(start, reached, color="0.93", zorder=0)
+            ax.axvline(reached, color="0.4", lw=0.8, ls=":")
+            if ax is ax1:
+                ax.annotate(
+                    f"keyframe {n}", (reached, 1.0), textcoords="offset points",
+                    xytext=(-2, 4), fontsize=7, color="0.3", ha="right", rotation=90,
+                )  # fmt: skip
+            if hold_end > reached:
+                ax.axvspan(reached, hold_end, color="0.85", alpha=0.5, zorder=0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    ax1.set_ylabel("principal strain ε (stretch ratio)")
+    ax2.set_ylabel("shear-deformation angle (rad)")
+    ax2.set_xlabel("time t (s)")
+    ax1.set_title(
+        "Keyframed strain history: each segment x(t) = x_prev (1 − β) + x_next β "
+        "(shaded: segments; darker: holds)",
+        fontsize=9.5,
+    )
+    fig.tight_layout()
+    return fig
+
+
+def snapshot_times(scenario: Scenario) -> list[float]:
+    """t0, then each keyframe's reached time (a one-transition plan: t0, T/2, T)."""
+    plan = scenario.plan()
+    if isinstance(plan, KeyframedPlan):
+        return [plan.t0] + [reached for _, reached, _ in plan.keyframe_times()]
+    return [plan.t0, plan.t0 + 0.5 * plan.duration, plan.end_time]
+
+
+def _outline(obstacle: Obstacle, axes: tuple[int, int]) -> np.ndarray:
+    """(k, 2) outline of a box's projection onto the plane of two world axes."""
+    pts = obstacle.bounding_corners()[:, list(axes)]
+    hull = ConvexHull(pts)
+    return pts[hull.vertices]
+
+
+def _draw_obstacle(ax: Axes, obstacle: Obstacle, name: str, axes: tuple[int, int]) -> None:
+    c = obstacle.center[list(axes)]
+    if obstacle.cylinder is not None and axes == (0, 1):
+        patch = CirclePatch(c, obstacle.cylinder.radius, fc=_OBSTACLE_FACE, ec="0.3")
+    elif obstacle.cylinder is not None:
+        w, h = 2 * obstacle.cylinder.radius, obstacle.cylinder.height
+        patch = Rectangle((c[0] - w / 2, c[1] - h / 2), w, h, fc=_OBSTACLE_FACE, ec="0.3")
+    else:
+        patch = Polygon(_outline(obstacle, axes), closed=True, fc=_OBSTACLE_FACE, ec="0.3")
+    ax.add_patch(patch)
+    ax.annotate(name, c, fontsize=7, ha="center", va="center", color="0.15", bbox=LABEL_BOX)
+
+
+def passage_figure(scenario: Scenario, times: list[float] | None = None) -> Figure:
+    """Top (x-y) and side (x-z) views: obstacles, the formation at ``times``, reference paths."""
+    if scenario.is_trajectory:
+        raise not_a_deformation("the passage views")
+    plan = scenario.plan()
+    times = snapshot_times(scenario) if times is None else list(times)
+    t_all = np.linspace(plan.t0, plan.end_time, 400)
+    paths = plan.positions(t_all)  # (K, N, 3)
+    snaps = plan.positions(np.asarray(times))  # (S, N, 3)
+    r, ring = scenario.radius, scenario.delta + scenario.radius
+    fig = new_figure((8.4, 8.2))
+    top, side = fig.subplots(2, 1)
+    colors = [
+        tuple(float(x) for x in c)
+        for c in np.linspace([0.55, 0.7, 0.95], [0.05, 0.2, 0.6], len(times))
+    ]
+    clear = scenario.clearance() if scenario.obstacles else None
+    for ax, axes, title in (
+        (top, (0, 1), "top view (x, y)"),
+        (side, (0, 2), "side view (x, z)"),
+    ):
+        for obstacle, name in zip(scenario.obstacles, scenario.obstacle_names, strict=True):
+            _draw_obstacle(ax, obstacle, name, axes)
+        for i in range(scenario.n_drones):
+            ax.plot(*paths[:, i][:, list(axes)].T, color="0.7", lw=0.6, zorder=1)
+        for s, (t, color) in enumerate(zip(times, colors, strict=True)):
+            for i in range(scenario.n_drones):
+                p = snaps[s, i][list(axes)]
+                ax.add_patch(CirclePatch(p, r, fc=color, ec=color, alpha=0.8, zorder=3))
+                ax.add_patch(CirclePatch(p, ring, fc="none", ec=color, lw=0.6, ls=":", zorder=3))
+            ax.plot([], [], "o", color=color, label=f"t = {t:.3g} s")
+        if clear is not None and clear.point is not None:
+            p = np.asarray(clear.point)[list(axes)]
+            ax.plot(*p, "x", color="tab:red", ms=8, zorder=4)
+            ax.annotate(
+                f"closest: {scenario.agents[clear.drone]} {clear.min_distance:.3f} m from "
+                f"{clear.obstacle_name} (t = {clear.t:.2f} s; ≥ {clear.required:.3f} needed)",
+                p, textcoords="offset points", xytext=(8, -14), fontsize=7.5,
+                color="tab:red", bbox=LABEL_BOX, zorder=5,
+            )  # fmt: skip
+        pts = np.vstack([paths.reshape(-1, 3)[:, list(axes)], snaps.reshape(-1, 3)[:, list(axes)]])
+        lo, hi = pts.min(axis=0) - 0.6, pts.max(axis=0) + 0.6
+        if scenario.obstacles:  # show the obstacles too, within the arena when there is one
+            corners = np.vstack([o.bounding_corners() for o in scenario.obstacles])
+            if scenario.arena is not None:
+                corners = np.clip(corners, scenario.arena.low, scenario.arena.high)
+            lo = np.minimum(lo, corners[:, list(axes)].min(axis=0))
+            hi = np.maximum(hi, corners[:, list(axes)].max(axis=0))
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("yz"[axes[1] - 1] + " (m)")
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle(
+        f"{scenario.name}: formation at each keyframe, discs r = {r:g} m, dotted rings "
+        f"δ + r = {ring:g} m",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    return fig
+
+
+def plot_passage(scenario: Scenario, path: str | Path, *, dpi: int = 110) -> Path:
+    """Write `passage_figure` to path; returns the path."""
+    fig = passage_figure(scenario)
+    try:
+        save_figure(fig, path, dpi)
+    finally:
+        fig.clear()
+    return Path(path)
