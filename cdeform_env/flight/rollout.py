@@ -28,6 +28,12 @@ def flight_meta(env: Any, controller: Any, seed: int | None) -> dict[str, Any]:
     scen, opt = env.scenario, env.options
     if not isinstance(controller, str):
         controller = getattr(controller, "name", None) or type(controller).__name__
+    extra: dict[str, Any] = {}
+    if scen.obstacles:  # what figures and animations draw (planner.obstacles' fields)
+        extra["obstacles"] = [
+            {**o.model_dump(exclude_none=True), "name": name}
+            for o, name in zip(scen.obstacles, scen.obstacle_names, strict=True)
+        ]
     return {
         "scenario": scen.name,
         "controller": controller,
@@ -46,6 +52,7 @@ def flight_meta(env: Any, controller: Any, seed: int | None) -> dict[str, Any]:
         "hold": scen.hold,
         "t0": scen.t0,
         "env_options": {k: v for k, v in opt.to_dict().items() if k != "reward_weights"},
+        **extra,
     }
 
 

@@ -65,6 +65,10 @@ SUITES: dict[str, list[SuiteEntry]] = {
             env_options={"randomize": 0.1},
             seeds=_STANDARD_SEEDS,
         ),
+        # keyframed flights through obstacles (issue 14): touching a wall is an `obstacle` event,
+        # a crash for the ranking
+        SuiteEntry("narrow-passage", "narrow-passage", seeds=_STANDARD_SEEDS),
+        SuiteEntry("slanted-slot", "slanted-slot", seeds=_STANDARD_SEEDS),
     ],
 }
 

@@ -3,11 +3,12 @@
 `animate_recording` renders a `Recording` with matplotlib (3-D scatter for dimension 3, top view
 for planar teams): drones as filled dots, their references as rings drawn on top of the dots (a
 drone on its reference shows as a dot inside its ring), short trails, the time and tau in the
-title and a legend beside the plot (what the marks are; the drones' colours for teams up to 10).
-Frames are subsampled to `max_frames` so a 35 s flight stays a small GIF. `frames_to_gif` writes
+title and a legend beside the plot (what the marks are; the drones' colours for teams up to 10)
+and the scenario's obstacles (``meta["obstacles"]``). Frames are subsampled to `max_frames` so a
+35 s flight stays a small GIF. `frames_to_gif` writes
 frames that the env's rgb_array render produced. MP4 goes through ffmpeg: a system ffmpeg if
 there is one, else the binary the `imageio-ffmpeg` package (a dependency) ships. Writes are atomic.
-A module of ~410 lines: the frame writers (GIF palette, MP4 pipe) and the renderer of a
+A module of ~420 lines: the frame writers (GIF palette, MP4 pipe) and the renderer of a
 recording are one feature with one set of tests; split, neither half would stand alone.
 """
 
@@ -29,6 +30,7 @@ from PIL import Image
 
 from cdeform_env.common.atomic import atomic_path
 from cdeform_env.common.errors import AnimationError
+from cdeform_env.outputs.passage_plots import draw_obstacle, draw_obstacle_3d, obstacles_from_meta
 
 DEFAULT_FPS = 12
 DEFAULT_MAX_FRAMES = 120
@@ -352,6 +354,11 @@ def render_recording_frames(
         frameon=False,
         handlelength=1.6,
     )
+    for name, obstacle in obstacles_from_meta(getattr(rec, "meta", {}) or {}):
+        if dims == 3:
+            draw_obstacle_3d(ax, obstacle)
+        else:
+            draw_obstacle(ax, obstacle, name, (0, 1))
     title = ax.set_title("", fontsize=9)
     note = fig.text(0.01, 0.01, "", fontsize=7, color="tab:red", va="bottom")
 

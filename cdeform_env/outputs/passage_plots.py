@@ -1,5 +1,5 @@
-"""Teaching figures of keyframed plans and obstacles: strain history over the keyframes, and top
-and side views of the walls with the formation over time.
+"""Teaching figures of keyframed plans and obstacles: strain history over the keyframes, and top,
+side and front views of the walls with the formation over time.
 
 `keyframed_history_figure` plots the principal strains (eps1 >= eps2 >= eps3 at every time) and
 shear angles of a KeyframedPlan, with each keyframe's segment and hold marked. `passage_figure`
@@ -12,6 +12,7 @@ obstacle), the reference paths, and the certified closest approach marked.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -26,7 +27,15 @@ from cdeform_env.planner.obstacles import Obstacle
 from cdeform_env.planner.scenario import Scenario
 from cdeform_env.planner.trajectory import not_a_deformation
 
-__all__ = ["keyframed_history_figure", "passage_figure", "plot_passage", "snapshot_times"]
+__all__ = [
+    "draw_obstacle",
+    "draw_obstacle_3d",
+    "keyframed_history_figure",
+    "obstacles_from_meta",
+    "passage_figure",
+    "plot_passage",
+    "snapshot_times",
+]
 
 _STRAIN_COLORS = ("tab:red", "tab:blue", "tab:green")
 _ANGLE_NAMES = ("φ", "θ", "ψ")
@@ -89,7 +98,8 @@ def _outline(obstacle: Obstacle, axes: tuple[int, int]) -> np.ndarray:
     return pts[hull.vertices]
 
 
-def _draw_obstacle(ax: Axes, obstacle: Obstacle, name: str, axes: tuple[int, int]) -> None:
+def draw_obstacle(ax: Axes, obstacle: Obstacle, name: str, axes: tuple[int, int]) -> None:
+    """The obstacle's projection onto the plane of world axes ``axes``, labelled with its name."""
     c = obstacle.center[list(axes)]
     if obstacle.cylinder is not None and axes == (0, 1):
         patch = CirclePatch(c, obstacle.cylinder.radius, fc=_OBSTACLE_FACE, ec="0.3")
@@ -103,7 +113,8 @@ def _draw_obstacle(ax: Axes, obstacle: Obstacle, name: str, axes: tuple[int, int
 
 
 def passage_figure(scenario: Scenario, times: list[float] | None = None) -> Figure:
-    """Top (x-y) and side (x-z) views: obstacles, the formation at ``times``, reference paths."""
+    """Top (x-y), side (x-z) and front (y-z) views: obstacles, the formation at ``times``,
+    reference paths."""
     if scenario.is_trajectory:
         raise not_a_deformation("the passage views")
     plan = scenario.plan()
@@ -112,8 +123,8 @@ def passage_figure(scenario: Scenario, times: list[float] | None = None) -> Figu
     paths = plan.positions(t_all)  # (K, N, 3)
     snaps = plan.positions(np.asarray(times))  # (S, N, 3)
     r, ring = scenario.radius, scenario.delta + scenario.radius
-    fig = new_figure((8.4, 8.2))
-    top, side = fig.subplots(2, 1)
+    fig = new_figure((8.4, 11.5))
+    top, side, front = fig.subplots(3, 1)
     colors = [
         tuple(float(x) for x in c)
         for c in np.linspace([0.55, 0.7, 0.95], [0.05, 0.2, 0.6], len(times))
@@ -122,9 +133,10 @@ def passage_figure(scenario: Scenario, times: list[float] | None = None) -> Figu
     for ax, axes, title in (
         (top, (0, 1), "top view (x, y)"),
         (side, (0, 2), "side view (x, z)"),
+        (front, (1, 2), "front view (y, z): looking along x, the openings"),
     ):
         for obstacle, name in zip(scenario.obstacles, scenario.obstacle_names, strict=True):
-            _draw_obstacle(ax, obstacle, name, axes)
+            draw_obstacle(ax, obstacle, name, axes)
         for i in range(scenario.n_drones):
             ax.plot(*paths[:, i][:, list(axes)].T, color="0.7", lw=0.6, zorder=1)
         for s, (t, color) in enumerate(zip(times, colors, strict=True)):
@@ -153,8 +165,8 @@ def passage_figure(scenario: Scenario, times: list[float] | None = None) -> Figu
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("yz"[axes[1] - 1] + " (m)")
+        ax.set_xlabel("xyz"[axes[0]] + " (m)")
+        ax.set_ylabel("xyz"[axes[1]] + " (m)")
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
@@ -165,6 +177,39 @@ def passage_figure(scenario: Scenario, times: list[float] | None = None) -> Figu
     )
     fig.tight_layout()
     return fig
+
+
+def draw_obstacle_3d(ax: Any, obstacle: Obstacle) -> None:
+    """The obstacle's edges on 3-D axes (a box's 12 edges; a cylinder's rims and 4 sides)."""
+    if obstacle.box is not None:
+        corners = obstacle.bounding_corners()  # index bits: x, y, z signs
+        for a in range(8):
+            for bit in (1, 2, 4):
+                b = a | bit
+                if b != a:
+                    ax.plot(*corners[[a, b]].T, color="0.35", lw=0.9)
+        return
+    cyl = obstacle.cylinder
+    assert cyl is not None
+    ang = np.linspace(0.0, 2 * np.pi, 33)
+    c = obstacle.center
+    for dz in (-0.5 * cyl.height, 0.5 * cyl.height):
+        ax.plot(
+            c[0] + cyl.radius * np.cos(ang), c[1] + cyl.radius * np.sin(ang),
+            np.full_like(ang, c[2] + dz), color="0.35", lw=0.9,
+        )  # fmt: skip
+    for a in ang[:-1:8]:
+        x, y = c[0] + cyl.radius * np.cos(a), c[1] + cyl.radius * np.sin(a)
+        ax.plot([x, x], [y, y], [c[2] - cyl.height / 2, c[2] + cyl.height / 2], color="0.35")
+
+
+def obstacles_from_meta(meta: dict[str, Any]) -> list[tuple[str, Obstacle]]:
+    """(name, obstacle) of a recording's ``meta["obstacles"]`` (rollout.flight_meta)."""
+    out = []
+    for k, item in enumerate(meta.get("obstacles") or []):
+        obs = Obstacle.model_validate(item)
+        out.append((obs.name or f"obstacle{k + 1}", obs))
+    return out
 
 
 def plot_passage(scenario: Scenario, path: str | Path, *, dpi: int = 110) -> Path:

@@ -24,6 +24,6 @@ radius: 0.1
 obstacles:
   # slot axis through (4.0, 2.5, 1.5) along (0, cos 30, sin 30); normal n = (0, -sin 30, cos 30);
   # each slab is 2 m thick along n with its face 0.3 m from the axis: centre = axis +/- 1.3 n
-  - {name: slab-upper, box: {center: [4.0, 1.85, 2.625833], size: [0.2, 5.0, 2.0], angles: [0.5235987756, 0, 0]}}
-  - {name: slab-lower, box: {center: [4.0, 3.15, 0.374167], size: [0.2, 5.0, 2.0], angles: [0.5235987756, 0, 0]}}
+  - {name: slab-upper, box: {center: [4.0, 1.85, 2.625833], size: [0.2, 7.0, 2.0], angles: [0.5235987756, 0, 0]}}
+  - {name: slab-lower, box: {center: [4.0, 3.15, 0.374167], size: [0.2, 7.0, 2.0], angles: [0.5235987756, 0, 0]}}
 arena: {low: [0.0, 0.0, 0.0], high: [7.5, 5.0, 3.0]}
