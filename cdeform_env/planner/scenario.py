@@ -4,14 +4,15 @@ A `Scenario` is a pydantic model loaded from YAML (unknown keys are errors) or a
 (`paper-2d`, `paper-3d`, `grid-N`). Every check names the field and the value; an unsafe plan
 (strains below what the initial spacing allows) is refused with the failing pair and numbers.
 
-Two kinds: a deformation (``final:``, flown by a DeformationPlan) or trajectories
+Two kinds: a deformation (``final:``, flown by a DeformationPlan, or ``keyframes:``, flown by a
+KeyframedPlan; either may have ``obstacles``, certified by planner.clearance) or trajectories
 (``trajectories: {cf1: file.csv, ...}`` with ``relative``, flown by a TrajectoryPlan; the files
 are read and checked in planner.trajectory, their duration is the scenario's). Analysis tools
 load an unsafe scenario with ``allow_unsafe=True`` (it then carries its verdict); loading it
 for flight (``load_scenario`` without that flag, as the env does) still refuses it.
 
 Errors are :class:`~cdeform_env.common.errors.ScenarioError` (naming field and value). Why one
-module of ~650 lines: the models, their validators, the translation of pydantic's errors into
+module of ~850 lines: the models, their validators, the translation of pydantic's errors into
 one ScenarioError and the loaders (built-ins, grid-N, YAML) change together; split, every
 field's rule would live apart from the message it produces.
 """

@@ -10,7 +10,9 @@ back (``cdeform fly DIR``).
 Output is built in a staging folder next to ``out_dir`` (common.atomic.staging_dir) and moved
 into place, so a failure leaves nothing half-written. An existing ``out_dir`` must be empty or a
 previous export (it has this module's ``export.json``), which is then replaced; anything else is
-refused.
+refused. A keyframed plan is fitted per segment (polynomials.fit_keyframed_plan). ~420 lines:
+the README text describes every kind of plan the folder may hold (one transition, keyframes,
+trajectories) next to the files it explains; split, the two would drift apart.
 """
 
 from __future__ import annotations
