@@ -151,9 +151,14 @@ def test_plan_cli_prints_both_certificates(capsys) -> None:
     assert main(["plan", "narrow-passage", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     clear = out["obstacle_clearance"]
-    assert clear["safe"] and clear["drone"].startswith("cf") and clear["obstacle"] in (
-        "wall-north",
-        "wall-south",
+    assert (
+        clear["safe"]
+        and clear["drone"].startswith("cf")
+        and clear["obstacle"]
+        in (
+            "wall-north",
+            "wall-south",
+        )
     )
     assert clear["min_distance"] == pytest.approx(0.28, abs=1e-6)
     assert clear["lower_bound"] <= clear["min_distance"] and "1-Lipschitz" in clear["method"]

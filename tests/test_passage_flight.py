@@ -168,3 +168,35 @@ def test_mellinger_flies_the_narrow_passage_without_touching_a_wall() -> None:
     m = scorecard(rec)
     assert m["collisions"] == 0 and m["crashes"] == 0 and m["obstacle_hits"] == 0
     assert m["max_tracking_error"] < fast.delta
+
+
+def test_min_duration_bisection_on_a_keyframed_plan() -> None:
+    from cdeform_env.flight.min_duration import find_min_duration
+
+    scen = load_scenario(
+        {
+            "name": "two-legs",
+            "initial_positions": [[0.5, 0.5, 1.0], [0.5, 1.5, 1.0]],
+            "keyframes": [
+                {
+                    "principal_strains": [1, 1, 1],
+                    "translation": [2, 0, 0],
+                    "duration": 4,
+                    "hold": 1,
+                },
+                {"principal_strains": [1, 0.6, 1], "translation": [2, 0.5, 0], "duration": 3},
+            ],
+            "hold": 0.5,
+            "obstacles": [{"box": {"center": [1.5, -0.5, 1.0], "size": [1.0, 1.0, 2.0]}}],
+        }
+    )
+    res = find_min_duration(scen, controller_factory("mellinger"), name="mellinger", rel_tol=0.2)
+    assert res["feasible"]
+    lo, hi = res["bracket"]
+    assert res["kinematic_min_duration"] == pytest.approx(scen.plan().min_duration())
+    by_t = {p["duration"]: p for p in res["probes"]}
+    assert by_t[hi]["feasible"] and by_t[hi]["failures"] == 0
+    assert lo < hi <= scen.duration
+    faster = scen.replace(duration=hi)  # what a probe flies: every keyframe scaled alike
+    ratio = hi / scen.duration
+    assert [f.duration for f in faster.keyframes] == pytest.approx([4 * ratio, 3 * ratio])
