@@ -3,7 +3,9 @@
 The summary is analysis: an unsafe scenario is shown with "safe: no" (JSON ``safe: false``)
 and exit code 0; flying it (``--min-duration``, ``cdeform fly``) still refuses it. A trajectory
 scenario (or a ``cdeform export`` folder) has no safety certificate: its sampled p_min is shown
-instead. ``--at`` times must lie in the episode [0, t0 + T + hold].
+instead. A deformation with obstacles also shows the obstacle-clearance certificate, and a
+keyframed one each keyframe with its segment's strain verdict. ``--at`` times must lie in the
+episode [0, t0 + T + hold].
 """
 
 from __future__ import annotations
@@ -87,9 +89,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.mohr:
         from cdeform_env.outputs.mohr import plot_mohr
 
-        quarters = (0.0, 0.25, 0.5, 0.75, 1.0)
-        mohr_times = times or [scenario.t0 + f * scenario.duration for f in quarters]
-        summary["mohr"] = str(plot_mohr(scenario.plan(), mohr_times, Path(args.mohr)))
+        # without --at: t0 + T {0, 1/4, 1/2, 3/4, 1}, or t0 and every keyframe (mohr.py)
+        summary["mohr"] = str(plot_mohr(scenario.plan(), times or None, Path(args.mohr)))
     if args.json:
         print_json(summary)
     else:
