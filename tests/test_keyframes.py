@@ -165,3 +165,16 @@ def test_keyframed_yaml_round_trip(tmp_path, twisted) -> None:
     assert again == twisted
     t = np.linspace(0, twisted.episode_time, 50)
     np.testing.assert_allclose(again.plan().positions(t), twisted.plan().positions(t))
+
+
+def test_a_duration_override_scales_a_keyframed_builtin() -> None:
+    base = load_scenario("narrow-passage")
+    fast = load_scenario("narrow-passage", duration=14.0, hold=1.0)
+    assert fast.duration == 14.0 and fast.hold == 1.0
+    assert [f.duration for f in fast.keyframes] == pytest.approx([5.0, 4.0, 4.0])
+    np.testing.assert_allclose(
+        fast.plan().positions(np.linspace(0, 14, 29)),
+        base.plan().positions(np.linspace(0, 28, 29)),
+        atol=1e-12,
+    )
+    assert load_scenario(TWISTED, duration=27.0).duration == 27.0

@@ -264,10 +264,13 @@ class Scenario(BaseModel):
         if data.get("final") is not None:
             raise ScenarioError("final", data["final"], "no value with keyframes (use one)")
         for key in ("rotation", "translation"):
-            if data.get(key) is not None and any(float(x) for x in np.ravel(data[key])):
-                raise ScenarioError(
-                    key, data[key], "no value with keyframes (give it per keyframe)"
-                )
+            value = data.get(key)
+            try:
+                given = value is not None and bool(np.any(np.asarray(value, dtype=float)))
+            except (TypeError, ValueError):
+                given = True
+            if given:
+                raise ScenarioError(key, value, "no value with keyframes (give it per keyframe)")
         try:
             total = sum(
                 float(f.get("duration")) + float(f.get("hold", 0.0) or 0.0)
@@ -678,14 +681,7 @@ class Scenario(BaseModel):
 
     def replace(self, *, allow_unsafe: bool = False, **changes: Any) -> Scenario:
         """A validated copy with some fields changed (e.g. duration for a faster flight)."""
-        data = self.model_dump()
-        if self.keyframes is not None and "keyframes" not in changes and "duration" in changes:
-            # keyframes: a new total duration scales every segment time and hold alike
-            scale = float(changes["duration"]) / self.duration
-            data["keyframes"] = [
-                {**f, "duration": f["duration"] * scale, "hold": f["hold"] * scale}
-                for f in data["keyframes"]
-            ]
+        data = _scaled_keyframes(self.model_dump(), changes)
         data.update(changes)
         return scenario_from_dict(data, allow_unsafe=allow_unsafe)
 
@@ -702,6 +698,30 @@ class Scenario(BaseModel):
         if not self.obstacles:
             data.pop("obstacles", None)
         return yaml.safe_dump(_plain(data), sort_keys=False)
+
+
+def _scaled_keyframes(data: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    """``data`` whose keyframes are scaled to a new total ``changes["duration"]`` (every segment
+    time and hold alike: the same path flown faster or slower), when that is what is asked."""
+    frames = data.get("keyframes")
+    if not frames or "keyframes" in changes or changes.get("duration") is None:
+        return data
+    try:
+        total = sum(float(f["duration"]) + float(f.get("hold", 0.0) or 0.0) for f in frames)
+        scale = float(changes["duration"]) / total
+    except (TypeError, ValueError, KeyError, ZeroDivisionError):
+        return data  # validation names the bad field
+    if not (math.isfinite(scale) and scale > 0):
+        return data
+    scaled = [
+        {
+            **f,
+            "duration": float(f["duration"]) * scale,
+            "hold": float(f.get("hold", 0.0) or 0.0) * scale,
+        }
+        for f in frames
+    ]
+    return {**data, "keyframes": scaled, "duration": None}
 
 
 def _plain(obj: Any) -> Any:
@@ -818,7 +838,8 @@ def load_scenario(
             spec.check_safe()
         return spec
     if isinstance(spec, dict):
-        return scenario_from_dict({**spec, **overrides}, allow_unsafe=allow_unsafe)
+        data = _scaled_keyframes(spec, overrides)
+        return scenario_from_dict({**data, **overrides}, allow_unsafe=allow_unsafe)
     text = str(spec)
     grid = re.fullmatch(r"grid-(\d+)", text)
     if grid:
@@ -850,4 +871,5 @@ def load_scenario(
             k: os.path.join(path.parent, v) if isinstance(v, str) and v else v
             for k, v in files.items()
         }
+    data = _scaled_keyframes(data, overrides)
     return scenario_from_dict({**data, **overrides}, allow_unsafe=allow_unsafe)
