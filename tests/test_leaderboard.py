@@ -240,7 +240,8 @@ def test_suites_are_defined_and_valid():
     quick = {e.name: e for e in SUITES["quick"]}
     standard = {e.name: e for e in SUITES["standard"]}
     assert list(quick) == ["paper-2d", "paper-3d", "paper-3d-fast", "paper-3d-lps-wind"]
-    assert set(quick) < set(standard) and len(standard) == 9
+    assert set(quick) < set(standard) and len(standard) == 11
+    assert {"narrow-passage", "slanted-slot"} < set(standard)  # keyframes through obstacles
     assert all(e.seeds == (0,) for e in quick.values())
     assert all(e.seeds == (0, 1, 2) for e in standard.values())
     assert quick["paper-3d-fast"].overrides == {"duration": 8.0, "hold": 2.0}
