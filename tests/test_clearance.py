@@ -61,7 +61,7 @@ def test_pass_and_fail_by_a_millimetre(make) -> None:
     rep = ok.clearance()
     assert rep.safe and rep.drone == 0
     assert rep.min_distance == pytest.approx(REQUIRED + 1e-3, abs=1e-7)
-    assert rep.lower_bound <= rep.min_distance and rep.resolution <= 5e-4
+    assert rep.lower_bound <= rep.min_distance and rep.resolution <= 5e-4 + 1e-12
     with pytest.raises(UnsafePlanError) as err:
         load_scenario(_slide(make(REQUIRED - 1e-3)))
     text = str(err.value)
@@ -161,7 +161,7 @@ def test_plan_cli_prints_both_certificates(capsys) -> None:
         )
     )
     assert clear["min_distance"] == pytest.approx(0.28, abs=1e-6)
-    assert clear["lower_bound"] <= clear["min_distance"] and "1-Lipschitz" in clear["method"]
+    assert clear["lower_bound"] <= clear["min_distance"] and "Lipschitz" in clear["method"]
     assert [k["index"] for k in out["keyframes"]] == [0, 1, 2]
     assert out["keyframes"][1]["t_start"] == pytest.approx(11.0)
     assert out["safe"] and out["inter_agent_safe"]

@@ -189,9 +189,9 @@ def _deformation_rows(summary: dict[str, Any]) -> dict[str, str]:
             + f" (margin {clear['margin']:+.4f})"
         )
         rows["obstacle clearance: method"] = (
-            f"sampled at {clear['n_samples']} times, speed bound {clear['speed_bound']:.3g} m/s, "
-            f"resolution {clear['resolution'] * 1e3:.3g} mm: true min >= sampled min - "
-            "resolution (distance is 1-Lipschitz)"
+            f"{clear['n_samples']} samples, speed bound {clear['speed_bound']:.3g} m/s: on each "
+            "interval the distance is >= (f(a) + f(b) - v (b - a)) / 2; intervals split until "
+            f"the bound is within {clear['resolution'] * 1e3:.3g} mm of the minimum"
         )
     rows["safe"] = "yes" if summary["safe"] else "no"
     return rows

@@ -11,13 +11,16 @@ min over t, drones i, obstacles m of dist(r_i(t), O_m) from below:
    ||E'|| <= 2 s_max sum |Delta shear angles| + max |Delta strains|; with |beta'| <= 15/8:
    |dr/dt| <= v_bar = 15 / (8 T) [(sum|Delta rot| s_max + 2 s_max sum|Delta angles| +
    max|Delta strains|) |r0 - c| + |Delta d|]. Holds between segments have zero speed.
-2. Dense sampling: every segment is sampled with a step h such that v_bar h / 2 <= the
-   resolution (0.5 mm by default), knots and holds included. Any time lies within h/2 of a
-   sample, the distance to a solid is 1-Lipschitz in the point, so between samples it can be
-   lower than at the nearest sample by at most v_bar h / 2 = the resolution.
-3. Verdict: safe only if (sampled minimum - resolution) >= delta + r. The reported minimum is
-   the sampled one refined by a local bounded search (an attained value, so the true minimum
-   lies in [lower_bound, min_distance]).
+2. Branch and bound on f(t) = min over drones and obstacles of the distance, which is
+   v_bar-Lipschitz in t (the distance to a solid is 1-Lipschitz in the point). On [a, b],
+   f(t) >= max(f(a) - v_bar (t - a), f(b) - v_bar (b - t)), whose minimum is
+   lb = (f(a) + f(b) - v_bar (b - a)) / 2. Each segment starts on a grid of COARSE_STEP s
+   (knots included); every interval whose lb lies below (best sample - resolution) is split at
+   its midpoint, until none does (0.5 mm by default; at most MAX_SAMPLES evaluations, after
+   which the achieved resolution is reported). Holds are static: their end samples cover them.
+3. Verdict: safe only if lower_bound = min(best sample, min lb) >= delta + r. The reported
+   minimum is the best sample refined by a local bounded search (an attained value), so the
+   true minimum lies in [lower_bound, min_distance].
 
 Distances are exact signed distances (planner.obstacles): negative means the reference itself
 is inside the solid.
@@ -37,17 +40,19 @@ from cdeform_env.planner.plan import DeformationPlan
 
 __all__ = ["DEFAULT_RESOLUTION", "ClearanceReport", "clearance_report", "segment_speed_bound"]
 
-#: Largest amount (m) the true minimum may lie below the sampled one (sets the sampling step).
+#: Largest amount (m) the true minimum may lie below the best sample (the split criterion).
 DEFAULT_RESOLUTION = 5e-4
-#: Most samples per segment; beyond it the resolution grows (and the report says so).
+#: The first grid of every segment (s).
+COARSE_STEP = 0.05
+#: Most distance evaluations per segment; beyond it the resolution grows (and is reported).
 MAX_SAMPLES = 400_000
-_CHUNK = 4096
 #: What `cdeform plan` states about the method.
 METHOD = (
-    "every segment sampled with step h = 2 x resolution / v_bar, v_bar a rigorous bound on "
-    "the reference speed (|beta'| <= 15/8 over T times the norms of dQ/dbeta and dd/dbeta); "
-    "distance to a solid is 1-Lipschitz, so the true minimum is >= sampled minimum - "
-    "resolution = lower_bound; safe only if lower_bound >= delta + r"
+    "v_bar: a rigorous bound on the reference speed (|beta'| <= 15/8 over T times the norms "
+    "of dQ/dbeta and dd/dbeta); f(t) = min distance to the obstacles is v_bar-Lipschitz, so on "
+    "each sampled interval [a, b] f >= (f(a) + f(b) - v_bar (b - a)) / 2; intervals whose "
+    "bound lies more than resolution below the best sample are split until none does; "
+    "lower_bound = min of those bounds; safe only if lower_bound >= delta + r"
 )
 
 
@@ -63,7 +68,7 @@ class ClearanceReport:
     t: float | None
     point: tuple[float, float, float] | None  # the reference at that time
     required: float  # delta + r
-    resolution: float
+    resolution: float  # min_distance - lower_bound: how wide the true minimum's bracket is
     speed_bound: float
     n_samples: int
     delta: float
@@ -78,6 +83,18 @@ class ClearanceReport:
     def margin(self) -> float:
         """lower_bound - (delta + r) (m): negative when unsafe."""
         return float(self.lower_bound - self.required)
+
+
+def _min_distance(
+    seg: DeformationPlan, obstacles: list[Obstacle], t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """f(t) (K,) = the smallest signed distance of any reference to any obstacle, and the
+    (drone, obstacle) (K, 2) where it is attained."""
+    dist = signed_distance(obstacles, seg.sample(t).positions)  # (K, N, M)
+    flat = dist.reshape(len(t), -1)
+    idx = np.argmin(flat, axis=1)
+    who = np.stack(np.unravel_index(idx, dist.shape[1:]), axis=1)
+    return flat[np.arange(len(t)), idx], who
 
 
 def segment_speed_bound(seg: DeformationPlan) -> np.ndarray:
@@ -107,27 +124,40 @@ def clearance_report(
         return ClearanceReport(
             math.inf, math.inf, None, None, None, None, None, required, 0.0, 0.0, 0, delta, radius
         )
-    best = (math.inf, 0, 0, 0.0, 0, 0.0)  # distance, drone, obstacle, t, segment, step
-    worst_res, v_top, total = 0.0, 0.0, 0
     segs = segments_of(plan)
-    for s, seg in enumerate(segs):
+    best = (math.inf, 0, 0, 0.0, 0)  # distance, drone, obstacle, t, segment
+    lower, v_top, total = math.inf, 0.0, 0
+    for k, seg in enumerate(segs):
         v_bar = float(segment_speed_bound(seg).max())
         v_top = max(v_top, v_bar)
-        n = 2 if v_bar == 0 else int(math.ceil(seg.duration * v_bar / (2.0 * resolution))) + 1
-        n = min(max(n, 2), MAX_SAMPLES)
-        times = np.linspace(seg.t0, seg.end_time, n)
-        h = seg.duration / (n - 1)
-        worst_res = max(worst_res, 0.5 * v_bar * h)
-        total += n
-        for a in range(0, n, _CHUNK):
-            t = times[a : a + _CHUNK]
-            dist = signed_distance(obstacles, seg.sample(t).positions)  # (K, N, M)
-            k, i, m = np.unravel_index(int(np.argmin(dist)), dist.shape)
-            if dist[k, i, m] < best[0]:
-                best = (float(dist[k, i, m]), int(i), int(m), float(t[k]), s, h)
-    sampled, i, m, t_min, s, h = best
-    seg = segs[s]
+        n = max(2, int(math.ceil(seg.duration / COARSE_STEP)) + 1)
+        t = np.linspace(seg.t0, seg.end_time, n)
+        f, who = _min_distance(seg, obstacles, t)
+        a, b, fa, fb = t[:-1], t[1:], f[:-1], f[1:]
+        evals = n
+        m = int(np.argmin(f))
+        if f[m] < best[0]:
+            best = (float(f[m]), int(who[m, 0]), int(who[m, 1]), float(t[m]), k)
+        while True:
+            lb = 0.5 * (fa + fb - v_bar * (b - a))
+            split = lb < best[0] - resolution
+            if not split.any() or evals + int(split.sum()) > MAX_SAMPLES:
+                lower = min(lower, float(lb.min()))
+                break
+            a, b, fa, fb = a[split], b[split], fa[split], fb[split]
+            mid = 0.5 * (a + b)
+            fm, who = _min_distance(seg, obstacles, mid)
+            evals += len(mid)
+            j = int(np.argmin(fm))
+            if fm[j] < best[0]:
+                best = (float(fm[j]), int(who[j, 0]), int(who[j, 1]), float(mid[j]), k)
+            a, b = np.concatenate([a, mid]), np.concatenate([mid, b])
+            fa, fb = np.concatenate([fa, fm]), np.concatenate([fm, fb])
+        total += evals
+    sampled, i, m, t_min, k = best
+    seg = segs[k]
     refined = sampled
+    h = min(COARSE_STEP, seg.duration)
     lo, hi = max(seg.t0, t_min - h), min(seg.end_time, t_min + h)
     if hi > lo:  # the attained minimum near the best sample (reported, not the verdict)
 
@@ -138,17 +168,18 @@ def clearance_report(
         res = minimize_scalar(gap, bounds=(lo, hi), method="bounded", options={"xatol": 1e-9})
         if res.fun < sampled:
             refined, t_min = float(res.fun), float(res.x)
+    lower = min(lower, sampled, refined)
     point = plan.positions(t_min)[i]
     return ClearanceReport(
         min_distance=refined,
-        lower_bound=min(sampled - worst_res, refined),
+        lower_bound=lower,
         drone=i,
         obstacle=m,
         obstacle_name=names[m],
         t=t_min,
         point=tuple(float(x) for x in point),  # type: ignore[arg-type]
         required=required,
-        resolution=worst_res,
+        resolution=refined - lower,
         speed_bound=v_top,
         n_samples=total,
         delta=float(delta),
