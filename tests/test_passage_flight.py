@@ -200,3 +200,34 @@ def test_min_duration_bisection_on_a_keyframed_plan() -> None:
     faster = scen.replace(duration=hi)  # what a probe flies: every keyframe scaled alike
     ratio = hi / scen.duration
     assert [f.duration for f in faster.keyframes] == pytest.approx([4 * ratio, 3 * ratio])
+
+
+def test_teaching_figures_of_a_keyframed_passage(tmp_path) -> None:
+    from PIL import Image
+
+    from cdeform_env.outputs.mohr import default_mohr_times
+    from cdeform_env.outputs.passage_plots import passage_figure
+    from cdeform_env.outputs.teaching_plots import teaching_figures
+
+    scen = load_scenario("slanted-slot")
+    assert default_mohr_times(scen.plan()) == pytest.approx([0.0, 10.0, 19.0, 28.0])
+    paths = teaching_figures(scen, tmp_path)
+    assert [p.name for p in paths] == [
+        "mohr.png",
+        "strain_history.png",
+        "formation.png",
+        "passage.png",
+    ]
+    for path in paths:
+        with Image.open(path) as im:
+            assert im.format == "PNG" and im.size[0] > 300
+    fig = passage_figure(scen)
+    try:
+        titles = [ax.get_title() for ax in fig.axes]
+        assert any("top" in t for t in titles) and any("side" in t for t in titles)
+        top = fig.axes[0]
+        # both slabs drawn, the closest approach annotated with the certificate's numbers
+        assert len(top.patches) >= 2 + scen.n_drones
+        assert any("closest: cf" in t.get_text() for t in top.texts)
+    finally:
+        fig.clear()

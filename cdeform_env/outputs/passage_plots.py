@@ -60,23 +60,23 @@ def keyframed_history_figure(plan: KeyframedPlan) -> Figure:
     )
     for ax in (ax1, ax2):
         for n, (start, reached, hold_end) in enumerate(plan.keyframe_times()):
-            ax.axvspan(start, reached, color="0.93", zorder=0)
+            ax.axvspan(start, reached, color="0.94", zorder=0)
             ax.axvline(reached, color="0.4", lw=0.8, ls=":")
-            if ax is ax1:
-                ax.annotate(
-                    f"keyframe {n}", (reached, 1.0), textcoords="offset points",
-                    xytext=(-2, 4), fontsize=7, color="0.3", ha="right", rotation=90,
-                )  # fmt: skip
             if hold_end > reached:
-                ax.axvspan(reached, hold_end, color="0.85", alpha=0.5, zorder=0)
+                ax.axvspan(reached, hold_end, color="0.82", zorder=0)
+            if ax is ax1:
+                ax.text(
+                    reached, 0.03, f"keyframe {n} ", transform=ax.get_xaxis_transform(),
+                    fontsize=7, color="0.3", ha="right", va="bottom", rotation=90,
+                )  # fmt: skip
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     ax1.set_ylabel("principal strain ε (stretch ratio)")
     ax2.set_ylabel("shear-deformation angle (rad)")
     ax2.set_xlabel("time t (s)")
     ax1.set_title(
-        "Keyframed strain history: each segment x(t) = x_prev (1 − β) + x_next β "
-        "(shaded: segments; darker: holds)",
+        "Keyframed strain history: on each segment x(t) = x_prev (1 − β) + x_next β\n"
+        "light: segments, dark: holds; every keyframe is reached at rest",
         fontsize=9.5,
     )
     fig.tight_layout()
