@@ -4,8 +4,8 @@ The public API:
 
 - the environment, PettingZoo's module convention: ``make_env(scenario, **options)`` and
   ``parallel_env(...)`` (ParallelEnv), ``env(...)`` (AEC), with options ``EnvOptions``;
-- the planner: ``load_scenario``, ``Scenario``, ``DeformationPlan``, ``TrajectoryPlan`` (a
-  scenario of Crazyswarm poly7 CSV trajectories);
+- the planner: ``load_scenario``, ``Scenario``, ``DeformationPlan``, ``KeyframedPlan`` (a
+  sequence of keyframes), ``TrajectoryPlan`` (a scenario of Crazyswarm poly7 CSV trajectories);
 - the errors: ``CdeformError`` and its subclasses (``cdeform_env.common.errors``).
 
 ``import cdeform_env`` stays light: the env (PyBullet, PettingZoo) is imported on first use of
@@ -25,6 +25,7 @@ from cdeform_env.common.errors import (
     UsageError,
     ValidationError,
 )
+from cdeform_env.planner.keyframes import KeyframedPlan
 from cdeform_env.planner.plan import DeformationPlan
 from cdeform_env.planner.scenario import Scenario, load_scenario
 from cdeform_env.planner.trajectory import TrajectoryPlan
@@ -36,6 +37,7 @@ __all__ = [
     "ControllerError",
     "DeformationPlan",
     "EnvOptions",
+    "KeyframedPlan",
     "OptionError",
     "Scenario",
     "ScenarioError",

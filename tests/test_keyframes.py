@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cdeform_env import load_scenario
 from cdeform_env.common.errors import ScenarioError, UnsafePlanError
@@ -178,3 +180,46 @@ def test_a_duration_override_scales_a_keyframed_builtin() -> None:
         atol=1e-12,
     )
     assert load_scenario(TWISTED, duration=27.0).duration == 27.0
+
+
+_vec = st.tuples(*[st.floats(-0.6, 0.6)] * 3)
+_strains = st.tuples(*[st.floats(0.6, 1.5)] * 3)
+_frame = st.fixed_dictionaries(
+    {
+        "principal_strains": _strains,
+        "angles": _vec,
+        "rotation": _vec,
+        "translation": _vec,
+        "duration": st.floats(0.5, 4.0),
+        "hold": st.sampled_from([0.0, 0.5]),
+    }
+)
+
+
+@settings(max_examples=25, deadline=None)
+@given(frames=st.lists(_frame, min_size=1, max_size=3))
+def test_random_keyframes_are_c2_and_the_speed_bound_holds(frames) -> None:
+    from cdeform_env.planner.clearance import segment_speed_bound
+
+    scen = load_scenario(
+        {
+            "name": "random",
+            "initial_positions": [[0, 0, 1], [2, 0, 1], [0, 2, 1], [0.5, 0.5, 3]],
+            "center": "centroid",
+            "keyframes": frames,
+        },
+        allow_unsafe=True,
+    )
+    plan = scen.plan()
+    for start, reached, _ in plan.keyframe_times():
+        for t in (start, reached):
+            smp = plan.sample(np.array([t - 1e-9, t, t + 1e-9]))
+            np.testing.assert_allclose(smp.positions[0], smp.positions[2], atol=1e-7)
+            np.testing.assert_allclose(smp.velocities[1], 0.0, atol=1e-12)
+            np.testing.assert_allclose(smp.accelerations[1], 0.0, atol=1e-12)
+    for seg in plan.segments:
+        t = np.linspace(seg.t0, seg.end_time, 801)
+        speed = np.linalg.norm(seg.velocities(t), axis=-1).max(axis=0)
+        assert np.all(speed <= segment_speed_bound(seg) * (1 + 1e-12) + 1e-12)
+        # strains of E(t) stay between the two keyframes' (the exact per-segment certificate)
+        assert plan.sample(t).strains.min() >= seg.min_strain() - 1e-12
