@@ -3,6 +3,8 @@ and GIFs that draw them, the export of keyframed plans, and a Mellinger passage 
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -145,6 +147,9 @@ def test_keyframed_export_is_within_a_millimetre(tmp_path, name: str) -> None:
         assert res.exact and set(res.pieces.values()) == {5}
     else:
         assert not res.exact
+    manifest = json.loads((tmp_path / "out" / "export.json").read_text())
+    assert [o["name"] for o in manifest["obstacles"]] == scen.obstacle_names
+    assert "are not in these files" in (tmp_path / "out" / "README.md").read_text()
 
 
 def test_keyframed_export_names_the_segment_that_needs_more() -> None:

@@ -245,6 +245,19 @@ def _readme(
             f"The piece count grows until the deviation is below {max_error * 1e3:g} mm "
             f"(at most {FIRMWARE_MAX_PIECES} pieces: the firmware's memory)."
         )
+        if isinstance(plan, KeyframedPlan):
+            fit = (
+                "Keyframes: each segment is exported on its own as below (it starts and ends "
+                "at rest), and each hold is one constant piece. " + fit
+            )
+        if scenario.obstacles:
+            rep = scenario.clearance()
+            margins += (
+                f" Obstacles ({', '.join(scenario.obstacle_names)}) are not in these files: "
+                "build them where the scenario puts them (listed in export.json); "
+                f"the plan keeps every reference >= {rep.lower_bound:.3f} m from them "
+                f"(certified; delta + r = {rep.required:.3f} m)."
+            )
     lines = [
         f"# {scenario.name}: continuum deformation for {len(trajs)} Crazyflies ({flavor})",
         "",
@@ -417,6 +430,11 @@ def export_scenario(
             kind="trajectories" if scenario.is_trajectory else "deformation",
         )
         manifest = {**result.to_dict(), "scenario": scenario.name}
+        if scenario.obstacles:  # for the people who build the walls (not flown by `fly DIR`)
+            manifest["obstacles"] = [
+                {"name": name, **o.model_dump(exclude_none=True, exclude={"name"})}
+                for name, o in zip(scenario.obstacle_names, scenario.obstacles, strict=True)
+            ]
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
         _move_into_place(tmp, out_dir)
     return result
