@@ -223,3 +223,18 @@ def test_random_keyframes_are_c2_and_the_speed_bound_holds(frames) -> None:
         assert np.all(speed <= segment_speed_bound(seg) * (1 + 1e-12) + 1e-12)
         # strains of E(t) stay between the two keyframes' (the exact per-segment certificate)
         assert plan.sample(t).strains.min() >= seg.min_strain() - 1e-12
+
+
+def test_keyframes_and_trajectories_do_not_mix(figure8) -> None:
+    path, _ = figure8()
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(
+            {
+                "name": "mixed",
+                "initial_positions": [[1, 1, 1]],
+                "trajectories": {"cf1": str(path)},
+                "relative": True,
+                "keyframes": [{"principal_strains": [1, 1, 1], "duration": 1}],
+            }
+        )
+    assert err.value.field == "keyframes"

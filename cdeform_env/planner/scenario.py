@@ -263,6 +263,10 @@ class Scenario(BaseModel):
             raise ScenarioError("keyframes", frames, "a non-empty list of keyframes")
         if data.get("final") is not None:
             raise ScenarioError("final", data["final"], "no value with keyframes (use one)")
+        if data.get("trajectories") is not None:
+            raise ScenarioError(
+                "keyframes", "a list", "no value with trajectories (the files fix the motion)"
+            )
         for key in ("rotation", "translation"):
             value = data.get(key)
             try:
