@@ -459,7 +459,8 @@ class Scenario(BaseModel):
         """Raise UnsafePlanError, or keep the verdict when analysis asked for allow_unsafe."""
         if not (info.context or {}).get("allow_unsafe"):
             raise UnsafePlanError(field, value, expected)
-        self._unsafe = (field, value, expected)
+        if self._unsafe is None:  # the first failed certificate is the reason shown
+            self._unsafe = (field, value, expected)
 
     def _check_leaders(self) -> None:
         names = list(self.leaders or ())
