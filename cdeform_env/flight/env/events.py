@@ -1,13 +1,16 @@
 """Which live drones end their episode this step, and why.
 
 Kinds, in order of precedence: ``"collision"`` (PyBullet contact between two live drones: both
-end, each naming the other), ``"crash"`` (contact with the ground, or a non-finite state),
-``"tilt"`` (body z axis more than ``max_tilt`` from vertical), ``"out_of_arena"`` (centre outside
-the scenario's arena box, if it has one).
+end, each naming the other), ``"obstacle"`` (contact with one of the scenario's obstacles:
+reported like a crash, naming the obstacle; see flight/physics/obstacles.py), ``"crash"``
+(contact with the ground, or a non-finite state), ``"tilt"`` (body z axis more than
+``max_tilt`` from vertical), ``"out_of_arena"`` (centre outside the scenario's arena box, if it
+has one).
 
 ``infos[agent]`` carries the kind as an integer code (``EVENT_CODES``; every info value is a
-number or an array, as TorchRL, RLlib and SuperSuit need) and the other drone of a collision as
-its index in ``possible_agents`` (``NO_OTHER`` = -1 otherwise):
+number or an array, as TorchRL, RLlib and SuperSuit need) and ``other``: the index in
+``possible_agents`` of the other drone of a collision, the index in ``scenario.obstacles`` of
+the obstacle touched, else ``NO_OTHER`` = -1:
 
 ====  ================
 code  kind
@@ -17,6 +20,7 @@ code  kind
 2     ``crash``
 3     ``tilt``
 4     ``out_of_arena``
+5     ``obstacle``
 ====  ================
 """
 
@@ -26,11 +30,11 @@ import numpy as np
 
 __all__ = ["EVENT_CODES", "EVENT_KINDS", "NO_EVENT", "NO_OTHER", "arena_box", "detect_events"]
 
-EVENT_KINDS = ("collision", "crash", "tilt", "out_of_arena")
+EVENT_KINDS = ("collision", "crash", "tilt", "out_of_arena", "obstacle")
 #: ``infos[agent]["event"]``: 0 while flying, else the code of the kind that ended the agent.
 NO_EVENT = 0
 EVENT_CODES = {kind: code for code, kind in enumerate(EVENT_KINDS, start=1)}
-#: ``infos[agent]["other"]`` when there is no other drone (anything but a collision).
+#: ``infos[agent]["other"]`` when there is no other drone or obstacle.
 NO_OTHER = -1
 
 
@@ -42,14 +46,16 @@ def detect_events(
     contacts: list[tuple[int, int]],
     box: tuple[np.ndarray, np.ndarray],
     cos_max_tilt: float,
+    obstacle_hits: np.ndarray | None = None,
 ) -> dict[int, tuple[str, int]]:
     """``{drone: (kind, other drone or -1)}`` for the live drones that end now (usually empty).
 
     ``position`` (N, 3), ``rotation`` (N, 3, 3) body to world, ``alive`` (N,) bool, ``ground``
     (N,) bool ground contacts, ``contacts`` drone pairs in contact, ``box`` = (centre,
     half-size) of the arena (half-size inf without one; see :func:`arena_box`), ``cos_max_tilt``
-    the cosine of the tilt limit (body z . world z below it: tilted). A non-finite position is a
-    crash.
+    the cosine of the tilt limit (body z . world z below it: tilted), ``obstacle_hits`` (N,) the
+    index of an obstacle each drone touches (-1: none; the event's other is that index). A
+    non-finite position is a crash.
     """
     d = np.subtract(position, box[0])
     np.abs(d, out=d)
@@ -58,13 +64,18 @@ def detect_events(
     bad = np.logical_or(ground, tilted, out=tilted)
     bad |= ~inside
     bad &= alive
-    if not contacts and not np.logical_or.reduce(bad, axis=None):
+    hit = obstacle_hits is not None and bool((obstacle_hits >= 0).any())
+    if not contacts and not hit and not np.logical_or.reduce(bad, axis=None):
         return {}
     out: dict[int, tuple[str, int]] = {}
     for i, j in contacts:
         if alive[i] and alive[j]:
             out.setdefault(i, ("collision", j))
             out.setdefault(j, ("collision", i))
+    if hit:
+        assert obstacle_hits is not None
+        for i in np.flatnonzero((obstacle_hits >= 0) & alive).tolist():
+            out.setdefault(i, ("obstacle", int(obstacle_hits[i])))
     for i in np.flatnonzero(bad).tolist():
         if i in out:
             continue

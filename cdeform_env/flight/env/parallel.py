@@ -7,7 +7,7 @@ global_state, rewards, events, reference, the onboard stack).
 
 Agents ``cf1 ... cfN`` start level and at hover speed on the reference at t = 0 (the initial
 formation) and fly until ``Scenario.episode_time`` (t0 + T + hold; or ``max_cycles`` control
-steps: truncation) unless they end earlier (see events.py: collision, crash, tilt,
+steps: truncation) unless they end earlier (see events.py: collision, obstacle, crash, tilt,
 out_of_arena). A drone that ends is parked far outside the arena with its motors off, so it
 exerts no forces and touches nothing; its entries in :meth:`snapshot` / :meth:`true_positions`
 / :meth:`state` stay frozen at the values of its last step. How it is reported follows
@@ -26,8 +26,9 @@ flying agents, wrong shapes and non-finite values raise ValueError (actions.pars
 ``infos[agent]`` holds numbers and arrays only: ``t``, ``tracking_error`` (true, m),
 ``nearest_distance`` (true distance to the nearest live drone, inf when alone), ``position``
 (true, (3,)), ``event`` (0 while flying, else the code of the kind that ended the agent:
-events.EVENT_CODES, 1 collision, 2 crash, 3 tilt, 4 out_of_arena) and ``other`` (the index in
-``possible_agents`` of the other drone of a collision, else -1).
+events.EVENT_CODES, 1 collision, 2 crash, 3 tilt, 4 out_of_arena, 5 obstacle) and ``other``
+(the index in ``possible_agents`` of the other drone of a collision, the index in
+``scenario.obstacles`` of the obstacle touched, else -1). :meth:`snapshot`'s events name them.
 """
 
 from __future__ import annotations
@@ -138,7 +139,9 @@ class CdeformParallelEnv(ParallelEnv):
             downwash=opt.downwash,
             motor_lag=opt.motor_lag,
             gui=gui,
+            obstacles=scen.obstacles,
         )
+        self._obstacle_names = scen.obstacle_names
         self._rng = np.random.default_rng()
         self._step_count = 0
         self._ready = False
@@ -236,7 +239,7 @@ class CdeformParallelEnv(ParallelEnv):
 
         world, was_alive = self._world, self._alive
         state = world.state()
-        ground, pairs = world.contacts()
+        ground, pairs, hits = world.contact_report()
         ended = detect_events(
             state.position,
             state.rotation,
@@ -245,6 +248,7 @@ class CdeformParallelEnv(ParallelEnv):
             pairs,
             self._box,
             self._cos_max_tilt,
+            hits,
         )
         near = knn(state.position, was_alive, self._k_near)
         self._nearest = _nearest(near)
@@ -290,7 +294,7 @@ class CdeformParallelEnv(ParallelEnv):
                     "t": t,
                     "agent": names[i],
                     "kind": kind,
-                    "other": names[other] if other >= 0 else None,
+                    "other": self._other_name(kind, other),
                 }
             )
         if ended:
@@ -484,6 +488,12 @@ class CdeformParallelEnv(ParallelEnv):
         }
 
     # ------------------------------------------------------------------ internals
+    def _other_name(self, kind: str, other: int) -> str | None:
+        """What an event names: the other drone of a collision, the obstacle touched."""
+        if other < 0:
+            return None
+        return self._obstacle_names[other] if kind == "obstacle" else self.possible_agents[other]
+
     def _check_agent(self, agent: str) -> str:
         if agent not in self._index:
             raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
