@@ -1,6 +1,6 @@
 """The PettingZoo ParallelEnv: plan + physics world + positioning + actions + rewards, composed.
 
-~650 lines: the PettingZoo API (reset/step/render/spaces/state, the three ways an ended agent
+~660 lines: the PettingZoo API (reset/step/render/spaces/state, the three ways an ended agent
 is reported) and the accessors tools read (snapshot, references, true positions) share the
 per-step arrays; the work itself lives in the modules it composes (actions, observation,
 global_state, rewards, events, reference, the onboard stack).

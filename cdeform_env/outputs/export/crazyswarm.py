@@ -1,6 +1,6 @@
 """Write a scenario's export folder for real Crazyflies: Crazyswarm / Crazyswarm2 files.
 
-~420 lines: the two crazyflies.yaml formats (Crazyswarm2's mirrors upstream's template key by
+~460 lines: the two crazyflies.yaml formats (Crazyswarm2's mirrors upstream's template key by
 key), the how-to README's text and the all-or-nothing folder write are one export.
 
 ``export_scenario`` fits every drone's reference (polynomials.py) and writes ``cfN.csv`` per
