@@ -21,7 +21,7 @@ import yaml
 from cdeform_env.outputs.export.crazyswarm import export_scenario
 from cdeform_env.planner.scenario import load_scenario
 
-SCENARIOS = ["paper-2d", "paper-3d", "grid-1", "grid-4", "grid-9"]
+SCENARIOS = ["paper-2d", "paper-3d", "grid-1", "grid-4", "grid-9", "narrow-passage", "slanted-slot"]
 
 
 def crazyswarm_loadcsv(path) -> tuple[list[tuple[float, np.ndarray]], float]:
