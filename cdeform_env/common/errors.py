@@ -24,6 +24,7 @@ line on stderr and exit code 2; any other exception is a bug and keeps its trace
 
 from __future__ import annotations
 
+import reprlib
 from typing import Any
 
 __all__ = [
@@ -96,7 +97,20 @@ class LeaderboardError(CdeformError):
     """Some flights failed; the others are cached, so a re-run only flies the failures."""
 
 
+#: Bounded repr: a few items per level, a few levels, long strings cut (an excerpt of a value
+#: costs O(1) whatever its size: a list of aliases expanding to billions is never walked).
+_EXCERPT = reprlib.Repr()
+for _name, _limit in (("maxlevel", 3), ("maxstring", 80), ("maxlong", 40), ("maxother", 80)):
+    setattr(_EXCERPT, _name, _limit)
+for _name in ("maxtuple", "maxlist", "maxarray", "maxdict", "maxset", "maxfrozenset", "maxdeque"):
+    setattr(_EXCERPT, _name, 6)
+
+
 def _short(value: Any, limit: int = 120) -> str:
-    """repr() cut to a readable length for one-line error messages."""
-    text = repr(value)
+    """A short excerpt of repr(value) for one-line error messages (never the whole value)."""
+    try:
+        text = _EXCERPT.repr(value)
+    except Exception:  # a broken __repr__ must not hide the error being reported
+        text = f"<{type(value).__name__}>"
+    text = " ".join(text.split()) if "\n" in text else text
     return text if len(text) <= limit else text[: limit - 3] + "..."

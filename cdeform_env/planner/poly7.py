@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cdeform_env.common.errors import ScenarioError
+from cdeform_env.planner.limits import MAX_FILE_BYTES
 
 __all__ = [
     "AXES",
@@ -232,7 +233,13 @@ def read_poly7_csv(path: str | Path, *, agent: str) -> PolyPieces:
             "an existing CSV file (paths are relative to the scenario's YAML file)",
         )
     try:
-        text = path.read_text()
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+        if len(raw) > MAX_FILE_BYTES:
+            raise ScenarioError(
+                f"trajectories.{agent}", str(path), f"a CSV file of at most {MAX_FILE_BYTES} bytes"
+            )
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ScenarioError(f"trajectories.{agent}", str(path), "a text CSV file") from None
     except OSError as exc:

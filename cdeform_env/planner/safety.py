@@ -18,7 +18,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import minimize_scalar
 from scipy.spatial import cKDTree
-from scipy.spatial.distance import pdist
 
 # Pairs within this distance of p_min are reported as tied closest pairs (m).
 TIE_TOL = 1e-6
@@ -47,23 +46,38 @@ class SafetyReport:
         return float(self.epsilon_min * self.p_min - 2.0 * self.delta - 2.0 * self.radius)
 
 
+#: Neighbours examined per drone for tied closest pairs: more than 3-D's kissing number (12),
+#: so every pair at exactly p_min is found while the work stays O(N log N).
+TIE_NEIGHBOURS = 13
+
+
 def closest_pairs(
     positions: ArrayLike, tol: float = TIE_TOL
 ) -> tuple[float, list[tuple[int, int]]]:
-    """Smallest pairwise distance and every pair (i < j) within tol of it; inf and [] for N < 2."""
+    """Smallest pairwise distance and the pairs (i < j) within tol of it; inf and [] for N < 2.
+
+    O(N log N) for any input: each drone's nearest neighbours come from one k-d tree query
+    (no all-pairs search, which coincident drones would make quadratic). Coincident drones
+    (p_min = 0) report only the first duplicate pair: it is already the answer (refused).
+    Otherwise a drone's tied pairs are looked for among its TIE_NEIGHBOURS nearest.
+    """
     pts = np.asarray(positions, dtype=float)
-    if len(pts) < 2:
+    n = len(pts)
+    if n < 2:
         return float("inf"), []
-    if len(pts) <= 2048:
-        dist = pdist(pts)
-        p_min = float(dist.min())
-    else:  # pragma: no cover - large teams only
-        tree = cKDTree(pts)
-        d, _ = tree.query(pts, k=2)
-        p_min = float(d[:, 1].min())
     tree = cKDTree(pts)
-    pairs = sorted(tuple(sorted(p)) for p in tree.query_pairs(p_min + tol))
-    return p_min, [(int(i), int(j)) for i, j in pairs]
+    k = min(n, TIE_NEIGHBOURS + 1)
+    dist, nbr = tree.query(pts, k=k)
+    p_min = float(dist[:, 1].min())
+    if p_min <= 0.0:
+        i = int(np.argmin(dist[:, 1]))
+        j = int(nbr[i, 1])
+        if j == i:  # the query may list the duplicate first
+            j = int(nbr[i, 0])
+        return 0.0, [(min(i, j), max(i, j))]
+    rows, cols = np.nonzero(dist[:, 1:] <= p_min + tol)
+    pairs = {tuple(sorted((int(r), int(nbr[r, c + 1])))) for r, c in zip(rows, cols, strict=True)}
+    return p_min, sorted(pairs)  # type: ignore[arg-type]
 
 
 def safety_report(

@@ -39,7 +39,15 @@ from pydantic import (
 from pydantic import ValidationError as PydanticValidationError
 
 from cdeform_env.common.errors import ScenarioError, UnsafePlanError
+from cdeform_env.planner.bounded_yaml import load_yaml_file
 from cdeform_env.planner.deformation import decompose_strain, principal_strains, strain_matrix
+from cdeform_env.planner.limits import (
+    MAX_DRONES,
+    MAX_TIME,
+    MIN_DURATION,
+    check_numbers,
+    check_structure,
+)
 from cdeform_env.planner.plan import DeformationPlan
 from cdeform_env.planner.poly7 import PolyPieces
 from cdeform_env.planner.safety import (
@@ -59,7 +67,7 @@ Plan = DeformationPlan | TrajectoryPlan
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 SYMMETRY_TOL = 1e-9
-GRID_MAX = 1024
+GRID_MAX = MAX_DRONES
 # Paper-3d final shape (Uppaluru & Rastgoftar, Table 1), reused by grid-N.
 PAPER_3D_STRAINS = (0.9, 1.1, 0.7)
 PAPER_3D_ANGLES = (0.1, 0.12, 0.15)
@@ -212,18 +220,26 @@ class Scenario(BaseModel):
     _planar: bool = PrivateAttr(False)
     _unsafe: tuple[str, Any, str] | None = PrivateAttr(None)
 
+    @field_validator("*")
+    @classmethod
+    def _bounded_numbers(cls, v: Any, info: Any) -> Any:
+        """Every real number of every field finite and within planner.limits.MAX_ABS."""
+        return check_numbers(v, info.field_name)
+
     @field_validator("duration")
     @classmethod
     def _positive_duration(cls, v: float) -> float:
-        if not (math.isfinite(v) and v > 0):
-            raise ScenarioError("duration", v, "a finite positive number of seconds")
+        if not (math.isfinite(v) and MIN_DURATION <= v <= MAX_TIME):
+            raise ScenarioError(
+                "duration", v, f"a positive number of seconds in [{MIN_DURATION:g}, {MAX_TIME:g}]"
+            )
         return v
 
     @field_validator("hold", "t0")
     @classmethod
     def _non_negative(cls, v: float, info: Any) -> float:
-        if not (math.isfinite(v) and v >= 0):
-            raise ScenarioError(info.field_name, v, "a finite number >= 0")
+        if not (math.isfinite(v) and 0 <= v <= MAX_TIME):
+            raise ScenarioError(info.field_name, v, f"a number >= 0 and <= {MAX_TIME:g} (s)")
         return v
 
     @field_validator("delta", "radius")
@@ -238,6 +254,10 @@ class Scenario(BaseModel):
     def _finite_positions(cls, v: Any) -> Any:
         if not isinstance(v, (list, tuple)) or not v:
             raise ScenarioError("initial_positions", v, "a non-empty list of [x, y, z] (m)")
+        if len(v) > MAX_DRONES:
+            raise ScenarioError(
+                "initial_positions", f"{len(v)} drones", f"at most {MAX_DRONES} drones"
+            )
         for i, row in enumerate(v):
             if not isinstance(row, (list, tuple)) or len(row) != 3:
                 raise ScenarioError(f"initial_positions[{i}]", row, "[x, y, z] (3 numbers, m)")
@@ -546,6 +566,7 @@ def scenario_from_dict(
     """
     if not isinstance(data, dict):
         raise ScenarioError(source, data, "a mapping of scenario fields")
+    check_structure(data, source)
     try:
         return Scenario.model_validate(data, context={"allow_unsafe": allow_unsafe})
     except PydanticValidationError as exc:
@@ -635,14 +656,7 @@ def load_scenario(
             )
     if not path.is_file():
         raise ScenarioError("scenario", text, "an existing YAML file")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1})" if mark is not None else ""
-        raise ScenarioError("scenario", text, f"a valid YAML file{where}") from None
-    except UnicodeDecodeError:
-        raise ScenarioError("scenario", text, "a valid YAML text file") from None
+    data = load_yaml_file(path)
     if not isinstance(data, dict):
         raise ScenarioError("scenario", text, "a YAML mapping of scenario fields")
     data.setdefault("name", path.stem)

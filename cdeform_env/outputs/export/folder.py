@@ -23,10 +23,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from cdeform_env.common.errors import ExportError
+from cdeform_env.common.errors import ExportError, ScenarioError
 from cdeform_env.outputs.export.crazyswarm import GENERATOR, MANIFEST
+from cdeform_env.planner.bounded_yaml import load_yaml_file
 from cdeform_env.planner.scenario import Scenario, load_scenario
 
 __all__ = ["FLOOR_TOL", "ExportFolder", "load_export_folder"]
@@ -113,9 +113,9 @@ def load_export_folder(
     else:
         warnings.append(f"no {MANIFEST}: delta, radius, hold and t0 take their defaults")
     try:
-        conf = yaml.safe_load(conf_path.read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        raise ExportError(f"{conf_path}: not a readable YAML file") from None
+        conf = load_yaml_file(conf_path)
+    except ScenarioError as exc:
+        raise ExportError(f"{conf_path}: not a readable YAML file ({exc.expected})") from None
     flavor, floor = _robots(conf, conf_path)
     if manifest.get("relative"):
         raise ExportError(f"{path / MANIFEST}: relative trajectories are not an export's")

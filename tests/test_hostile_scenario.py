@@ -1,0 +1,170 @@
+"""Hostile scenario input: bounded work from small files, bounded numbers, O(N log N) checks.
+
+Each case is a small file in tmp_path; the cases about memory or time run in a subprocess
+under an address-space limit (tests/hostile.py) and must end with a ScenarioError naming the
+field, quickly.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hostile import BASE_YAML, alias_bomb, run_limited
+
+from cdeform_env.common.errors import ScenarioError, _short
+from cdeform_env.planner.limits import MAX_DRONES, MAX_FILE_BYTES, check_structure
+from cdeform_env.planner.safety import closest_pairs
+from cdeform_env.planner.scenario import load_scenario
+
+BOMB_PLACES = {
+    "unknown key": BASE_YAML + "extra: BOMB\n",
+    "name": BASE_YAML + "name: BOMB\n",
+    "final.E": BASE_YAML.replace("final: {principal_strains: [1.1, 0.9, 0.8]}", "final: {E: BOMB}"),
+}
+
+
+@pytest.mark.parametrize("place", sorted(BOMB_PLACES))
+def test_alias_bomb_is_refused_fast_under_a_memory_limit(tmp_path, place):
+    path = tmp_path / "bomb.yaml"
+    path.write_text(BOMB_PLACES[place].replace("BOMB", alias_bomb()))
+    assert path.stat().st_size < 1200
+    out = run_limited(
+        f"""
+        import time
+        from cdeform_env.common.errors import ScenarioError
+        from cdeform_env.planner.scenario import load_scenario
+        t = time.perf_counter()
+        try:
+            load_scenario({str(path)!r})
+            print(json.dumps({{"error": None}}))
+        except ScenarioError as exc:
+            print(json.dumps({{"error": str(exc), "field": exc.field,
+                               "s": time.perf_counter() - t}}))
+        """,
+        mem_mb=1024,
+    )
+    assert out["rc"] == 0, out["stderr"]
+    assert out["field"] == "scenario" and "aliases counted" in out["error"]
+    assert out["s"] < 5.0
+
+
+def test_deep_nesting_is_one_error_not_a_recursion(tmp_path):
+    for depth, fragment in ((1000, "nesting depth"), (40, "nesting at most")):
+        path = tmp_path / f"deep{depth}.yaml"
+        path.write_text(BASE_YAML + "name: " + "[" * depth + "]" * depth + "\n")
+        with pytest.raises(ScenarioError, match=fragment) as info:
+            load_scenario(path)
+        assert info.value.field == "scenario" and "\n" not in str(info.value)
+
+
+def test_a_large_file_is_refused_before_parsing(tmp_path):
+    path = tmp_path / "big.yaml"
+    row = "[1.000000000001, 2.000000000001, 3.000000000001], "
+    path.write_text("initial_positions: [" + row * (5_000_000 // len(row)) + "]\n")
+    with pytest.raises(ScenarioError, match=f"at most {MAX_FILE_BYTES} bytes"):
+        load_scenario(path)
+
+
+def test_coincident_drones_beyond_the_count_limit_under_a_memory_limit(tmp_path):
+    path = tmp_path / "crowd.yaml"
+    rows = ", ".join(["[1.0, 1.0, 1.0]"] * 20_000)
+    path.write_text(f"initial_positions: [{rows}]\nfinal: {{principal_strains: [1, 1, 1]}}\n")
+    out = run_limited(
+        f"""
+        import numpy as np, time
+        from cdeform_env.common.errors import ScenarioError
+        from cdeform_env.planner.safety import closest_pairs
+        from cdeform_env.planner.scenario import load_scenario
+        try:
+            load_scenario({str(path)!r})
+            err = None
+        except ScenarioError as exc:
+            err = [exc.field, str(exc)]
+        t = time.perf_counter()
+        p_min, pairs = closest_pairs(np.ones((20_000, 3)))
+        print(json.dumps({{"err": err, "p_min": p_min, "pairs": pairs,
+                           "s": time.perf_counter() - t}}))
+        """,
+        mem_mb=1024,
+    )
+    assert out["rc"] == 0, out["stderr"]
+    assert out["err"][0] == "initial_positions" and f"at most {MAX_DRONES}" in out["err"][1]
+    assert out["p_min"] == 0.0 and len(out["pairs"]) == 1 and out["s"] < 5.0
+
+
+def test_coincident_pair_inside_the_limit_names_the_duplicate():
+    pos = np.array([[0.0, 0, 0], [1, 0, 0], [1, 0, 0], [1, 0, 0], [3, 0, 0]])
+    p_min, pairs = closest_pairs(pos)
+    assert p_min == 0.0 and len(pairs) == 1 and set(pairs[0]) <= {1, 2, 3}
+    with pytest.raises(ScenarioError, match="distinct from") as info:
+        load_scenario(
+            {"initial_positions": pos.tolist(), "final": {"principal_strains": [1, 1, 1]}}
+        )
+    assert info.value.field.startswith("initial_positions[")
+
+
+def test_tied_pairs_of_a_lattice_are_all_found():
+    g = np.stack(np.meshgrid(*[np.arange(3.0)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    p_min, pairs = closest_pairs(g)
+    assert p_min == 1.0 and len(pairs) == 54  # 3 axes x 3 x 3 lines x 2 edges
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"t0": 1e308}, "t0"),
+        ({"hold": 1e308}, "hold"),
+        ({"duration": 1e-300}, "duration"),
+        ({"duration": 1e9}, "duration"),
+        ({"translation": [0, 0, 1e300]}, "translation"),
+        ({"center": [1e7, 0, 0]}, "center"),
+        ({"final": {"principal_strains": [1e300, 1, 1]}}, "final"),
+        ({"final": {"E": [[1e300, 0, 0], [0, 1, 0], [0, 0, 1]]}}, "final"),
+        ({"rotation": [1e200, 0, 0]}, "rotation"),
+        ({"arena": {"low": [-1e9, 0, 0], "high": [1e9, 5, 5]}}, "arena"),
+    ],
+)
+def test_numbers_outside_the_bounds_name_the_field(change, field):
+    data = {
+        "initial_positions": [[1.0, 1, 1], [2, 1, 1], [1, 2, 1], [1, 1, 2]],
+        "final": {"principal_strains": [1.1, 0.9, 0.8]},
+        **change,
+    }
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(data)
+    assert info.value.field.startswith(field), str(info.value)
+    assert len(str(info.value)) < 300
+
+
+def test_yaml_number_strings_are_bounded_too(tmp_path):
+    """YAML 1.1 reads `1e308` (no dot) as a string; pydantic turns it into a float later."""
+    path = tmp_path / "t0.yaml"
+    path.write_text(BASE_YAML + "t0: 1e308\n")
+    with pytest.raises(ScenarioError, match="t0") as info:
+        load_scenario(path)
+    assert info.value.field == "t0"
+
+
+def test_override_on_a_builtin_is_bounded():
+    with pytest.raises(ScenarioError, match="hold"):
+        load_scenario("paper-3d", hold=1e308)
+    assert load_scenario("paper-3d", duration=1e-3).duration == 1e-3  # the smallest allowed
+    sample = load_scenario("paper-3d", duration=1e-3).plan().sample(5e-4)
+    assert np.isfinite(sample.accelerations).all()
+
+
+def test_too_many_drones_and_python_bombs():
+    with pytest.raises(ScenarioError, match="at most 1024 drones"):
+        load_scenario({"initial_positions": [[float(i), 0, 1] for i in range(1025)]})
+    shared: list = [0.0]
+    for _ in range(40):
+        shared = [shared] * 9  # 9**40 values through shared references
+    with pytest.raises(ScenarioError, match="values|levels"):
+        load_scenario({**json.loads(json.dumps({"initial_positions": [[1, 1, 1]]})), "x": shared})
+    cyclic: list = []
+    cyclic.append(cyclic)
+    with pytest.raises(ScenarioError, match="levels"):
+        check_structure({"name": cyclic})
+    assert len(_short(shared)) <= 120  # the excerpt never walks the whole value
