@@ -10,7 +10,8 @@ accepts (cflib send_velocity_world_setpoint), so the same policy can fly hardwar
 from __future__ import annotations
 
 import json
-import zipfile
+import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -18,13 +19,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.base import FloatArray, VectorController
+from agents.policy_file import check_mlp_layout, read_policy_npz
 from agents.ppo_features import FEATURE_DIM, FEATURES, features
 from cdeform_env.common.atomic import atomic_path
-from cdeform_env.common.errors import PolicyFileError
+from cdeform_env.common.errors import PolicyFileError, excerpt
 
 CHECKPOINT = Path(__file__).parent / "checkpoints" / "ppo_follower.npz"
 FORMAT = "cdeform-ppo-v1"
 _ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
+#: The policy's output: a world velocity setpoint (action_type ``velocity``).
+ACTION_DIM = 3
+_MEMBER = re.compile(r"(obs_mean|obs_var|w_out|b_out|[wb]\d{1,2})")
+
+
+def _is_policy_member(name: str) -> bool:
+    """True for the members of an MLP policy (the only ones the loader reads)."""
+    return _MEMBER.fullmatch(name) is not None
 
 
 class NumpyPolicy:
@@ -45,44 +55,44 @@ class NumpyPolicy:
 
     @classmethod
     def load(cls, path: str | Path) -> NumpyPolicy:
-        """Read and check a policy file; PolicyFileError names the file and the problem."""
+        """Read and check a policy file; PolicyFileError names the file and the field.
+
+        Only the members of an MLP are read (agents.policy_file: sizes and headers checked
+        before reading), and every shape, dtype, value and metadata entry is checked here, so a
+        bad file fails at load time rather than at the first act().
+        """
         path = Path(path)
-        if not path.is_file():
-            raise PolicyFileError(
-                f"policy file {str(path)!r}: not found (train one with "
-                "`python -m train.ppo` or pass policy_path=...)"
-            )
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {
-                    k: np.asarray(data[k], dtype=np.float64) for k in data.files if k != "meta_json"
-                }
-                meta = json.loads(str(data["meta_json"]))
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-            raise PolicyFileError(
-                f"policy file {str(path)!r}: corrupt or not a cdeform policy "
-                f"({type(exc).__name__}: {exc})"
-            ) from None
+        arrays, meta = read_policy_npz(path, _is_policy_member)
         if meta.get("format") != FORMAT:
             raise PolicyFileError(
-                f"policy file {str(path)!r}: format {meta.get('format')!r}, expected {FORMAT!r}"
+                f"policy file {str(path)!r}: format {excerpt(meta.get('format'))}, expected "
+                f"{FORMAT!r}",
+                field="format",
             )
         expected = [list(f) for f in FEATURES]
         if meta.get("features") != expected:
             raise PolicyFileError(
-                f"policy file {str(path)!r}: trained on features {meta.get('features')}, but this "
-                f"version builds {expected} (a different observation layout): retrain it"
+                f"policy file {str(path)!r}: trained on features {excerpt(meta.get('features'))}, "
+                f"but this version builds {expected} (a different observation layout): retrain it",
+                field="features",
             )
-        missing = [
-            k for k in ("obs_mean", "obs_var", "w0", "b0", "w_out", "b_out") if k not in arrays
-        ]
-        if missing:
-            raise PolicyFileError(f"policy file {str(path)!r}: missing arrays {missing}")
-        if arrays["obs_mean"].shape != (FEATURE_DIM,) or arrays["w0"].shape[1] != FEATURE_DIM:
+        activation = meta.get("activation", "tanh")
+        if not isinstance(activation, str) or activation not in _ACTIVATIONS:
             raise PolicyFileError(
-                f"policy file {str(path)!r}: input size "
-                f"{arrays['w0'].shape[1]}, expected {FEATURE_DIM}"
+                f"policy file {str(path)!r}: activation: got {excerpt(activation)}, expected one "
+                f"of {sorted(_ACTIVATIONS)}",
+                field="activation",
             )
+        for key, default in (("obs_clip", 10.0), ("obs_eps", 1e-8)):
+            value = meta.get(key, default)
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (ok and math.isfinite(value) and value > 0):
+                raise PolicyFileError(
+                    f"policy file {str(path)!r}: {key}: got {excerpt(value)}, expected a finite "
+                    "positive number",
+                    field=key,
+                )
+        check_mlp_layout(path, arrays, FEATURE_DIM, ACTION_DIM)
         return cls(arrays, meta)
 
     def __call__(self, feats: NDArray[np.floating]) -> FloatArray:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import pybullet as p
 
 from cdeform_env.flight.drone_models import DroneModel, get_drone_model
 from cdeform_env.flight.physics.bodies import (
@@ -24,6 +23,7 @@ from cdeform_env.flight.physics.bodies import (
     connect,
     create_drone_bodies,
 )
+from cdeform_env.flight.physics.quiet import pybullet as p
 
 __all__ = ["raw_pybullet_floor"]
 

@@ -66,11 +66,13 @@ def fly_scenario(
     env_options: Mapping[str, Any] | None = None,
     controller_kwargs: Mapping[str, Any] | None = None,
     progress: bool = False,
+    max_steps: int | None = None,
 ) -> Recording:
     """Fly one seeded episode of a scenario with a named controller (the env is closed after).
 
     The recording's ``controller`` is the name as given and its ``env_options`` the options as
-    given (plus the filled-in action type), without the reward weights.
+    given (plus the filled-in action type), without the reward weights. ``max_steps``: refuse
+    a longer episode up front (``flight.rollout.fly``).
     """
     import agents
     from cdeform_env.flight.env import make_env
@@ -85,7 +87,7 @@ def fly_scenario(
             "controller": controller,
             "env_options": {k: v for k, v in opts.items() if k != "reward_weights"},
         }
-        return fly(env, ctrl, seed=seed, meta=meta, progress=progress)
+        return fly(env, ctrl, seed=seed, meta=meta, progress=progress, max_steps=max_steps)
     finally:
         env.close()
 
@@ -100,8 +102,13 @@ def fly_and_report(
     gif: bool = False,
     teaching: bool | None = None,
     progress: bool = False,
+    controller_kwargs: Mapping[str, Any] | None = None,
+    max_steps: int | None = None,
 ) -> dict[str, Any]:
     """Fly, then write metrics.json, trajectory.npz, plots, optional GIF and report.html.
+
+    controller_kwargs go to the controller (e.g. ``policy_path`` for ppo); max_steps bounds the
+    episode (see fly_scenario).
 
     teaching: add the strain figures (Mohr circles, strain history, formation); None = for a
     deformation, not for a trajectory scenario (which has no strain; True refuses it).
@@ -116,7 +123,15 @@ def fly_and_report(
         from cdeform_env.planner.trajectory import not_a_deformation
 
         raise not_a_deformation("teaching figures (Mohr circles, strain history, formation)")
-    rec = fly_scenario(scen, controller, seed=seed, env_options=env_options, progress=progress)
+    rec = fly_scenario(
+        scen,
+        controller,
+        seed=seed,
+        env_options=env_options,
+        controller_kwargs=controller_kwargs,
+        progress=progress,
+        max_steps=max_steps,
+    )
     out = Path(out_dir)
     summary = plan_summary(scen)
     summary.pop("samples", None)

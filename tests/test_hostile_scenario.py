@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from hostile import BASE_YAML, alias_bomb, run_limited
 
-from cdeform_env.common.errors import ScenarioError, _short
+from cdeform_env.common.errors import ScenarioError, excerpt
 from cdeform_env.planner.limits import MAX_DRONES, MAX_FILE_BYTES, check_structure
 from cdeform_env.planner.safety import closest_pairs
 from cdeform_env.planner.scenario import load_scenario
@@ -167,4 +167,4 @@ def test_too_many_drones_and_python_bombs():
     cyclic.append(cyclic)
     with pytest.raises(ScenarioError, match="levels"):
         check_structure({"name": cyclic})
-    assert len(_short(shared)) <= 120  # the excerpt never walks the whole value
+    assert len(excerpt(shared)) <= 120  # the excerpt never walks the whole value

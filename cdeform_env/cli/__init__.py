@@ -2,7 +2,10 @@
 
 A bad scenario, option or argument (any of the project's own errors, ``CdeformError``) ends
 with exit code 2 and one line on stderr naming the field, the value and what was expected (no
-traceback). Any other exception is a bug and propagates with its traceback.
+traceback). So does a failure of the machine it runs on (``OSError``: a full disk, a file that
+vanished or turned unreadable mid-run; ``MemoryError``): one line naming the file, exit 2.
+Paths given as arguments are checked before any work (cli.options.check_output_dir/_file).
+Any other exception is a bug and propagates with its traceback.
 
 Commands live in ``plan`` (plan, min-duration) and ``commands`` (fly, leaderboard, export,
 train); ``options`` holds the flags they share.
@@ -51,8 +54,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except CdeformError as exc:
-        sys.stderr.write(f"cdeform: error: {exc}\n")
+        sys.stderr.write(f"cdeform: error: {_one_line(str(exc))}\n")
+        return EXIT_USAGE
+    except OSError as exc:
+        where = exc.filename if exc.filename is not None else "system"
+        what = exc.strerror or type(exc).__name__
+        sys.stderr.write(f"cdeform: error: {where}: {_one_line(what)}\n")
+        return EXIT_USAGE
+    except MemoryError:
+        sys.stderr.write("cdeform: error: out of memory (the inputs exceed this machine)\n")
         return EXIT_USAGE
     except KeyboardInterrupt:
         sys.stderr.write("cdeform: interrupted\n")
         return 130
+
+
+def _one_line(text: str) -> str:
+    """The message with its line breaks folded (stderr gets exactly one line)."""
+    return " | ".join(part.strip() for part in text.splitlines() if part.strip()) or text

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from cdeform_env.cli.options import add_env_options, env_options
+from cdeform_env.cli.options import add_env_options, check_output_dir, env_options
 from cdeform_env.common.errors import UsageError
 
 __all__ = ["cmd_export", "cmd_fly", "cmd_leaderboard", "cmd_train", "load_trainer", "register"]
@@ -36,7 +36,19 @@ def register(sub: Any) -> None:
         "folder (flies its CSVs as uploaded)",
     )
     fly.add_argument("--controller", default="pid", help="pid, mellinger, ppo or module:Class")
+    fly.add_argument(
+        "--policy",
+        default=None,
+        help="policy file (.npz) for a learned controller (ppo; default: the shipped one)",
+    )
     fly.add_argument("--seed", type=int, default=0)
+    fly.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        help="refuse an episode of more control steps than this (default: the recording limit, "
+        "cdeform_env.flight.rollout.MAX_RECORDED_AGENT_STEPS agent-steps)",
+    )
     fly.add_argument(
         "--out",
         default=None,
@@ -91,6 +103,13 @@ def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
     overrides = {k: getattr(args, k) for k in ("duration", "hold") if getattr(args, k) is not None}
     from cdeform_env.cli.plan import is_export_folder
 
+    check_seed(args.seed)
+    if args.max_steps is not None and args.max_steps < 1:
+        raise UsageError(f"--max-steps: got {args.max_steps}, expected an integer >= 1")
+    controller_kwargs = _policy_kwargs(args.controller, args.policy)
+    if args.out is not None:
+        check_output_dir(args.out)
+
     if is_export_folder(args.scenario):
         from cdeform_env.outputs.export.folder import load_export_folder
 
@@ -112,6 +131,8 @@ def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
     else:
         scenario = load_scenario(args.scenario, **overrides)
     out = Path(args.out or f"runs/{scenario.name}-{args.controller.replace(':', '_')}-s{args.seed}")
+    if args.out is None:
+        check_output_dir(str(out))
     result = fly_and_report(
         scenario,
         args.controller,
@@ -120,6 +141,8 @@ def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
         out_dir=out,
         gif=args.gif,
         progress=not args.json,
+        controller_kwargs=controller_kwargs,
+        max_steps=args.max_steps,
     )
     if args.json:
         sys.stdout.write(json.dumps(result["metrics"], indent=2) + "\n")
@@ -127,6 +150,30 @@ def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
         _print_scorecard(result["metrics"], scenario.name, args.controller)
         print(f"report: {result['files']['report']}")
     return 0
+
+
+def check_seed(seed: int, flag: str = "--seed") -> int:
+    """A seed numpy accepts: an integer in [0, 2**63)."""
+    if not 0 <= seed < 2**63:
+        raise UsageError(f"{flag}: got {seed}, expected an integer in [0, 2**63)")
+    return seed
+
+
+def _policy_kwargs(controller: str, policy: str | None) -> dict[str, Any]:
+    """controller_kwargs for --policy: only a controller taking a policy_path accepts one."""
+    if policy is None:
+        return {}
+    import inspect
+
+    import agents
+
+    cls = agents.resolve_controller(controller)
+    if "policy_path" not in inspect.signature(cls.__init__).parameters:
+        raise UsageError(
+            f"--policy: got {policy!r}, but controller {controller!r} takes no policy file "
+            "(use --controller ppo)"
+        )
+    return {"policy_path": policy}
 
 
 def _print_scorecard(metrics: dict[str, Any], scenario: str, controller: str) -> None:
@@ -151,9 +198,12 @@ def _seeds(text: str | None) -> list[int] | None:
     if not text:
         return None
     try:
-        return [int(x) for x in text.split(",") if x.strip()]
+        seeds = [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise UsageError(f"--seeds: got {text!r}, expected comma-separated integers") from None
+    for seed in seeds:
+        check_seed(seed, "--seeds")
+    return seeds
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
@@ -162,6 +212,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
 
     if args.jobs < 1:
         raise UsageError(f"--jobs: got {args.jobs}, expected >= 1")
+    check_output_dir(args.out)
     import agents
 
     if args.controllers is None:
@@ -207,6 +258,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from cdeform_env.cli.plan import load_for_analysis
     from cdeform_env.outputs.export.crazyswarm import export_scenario
 
+    check_output_dir(args.out)
     scenario = load_for_analysis(args.scenario, allow_unsafe=False)
     result = export_scenario(
         scenario, Path(args.out), args.flavor, max_error=args.max_error, channel=args.channel

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from pathlib import Path
 from typing import Any
 
 from cdeform_env.common.errors import OptionError, UsageError
@@ -20,6 +22,8 @@ __all__ = [
     "ENV_FLAGS",
     "ENV_SWITCHES",
     "add_env_options",
+    "check_output_dir",
+    "check_output_file",
     "env_option_help",
     "env_options",
     "fill_env_help",
@@ -139,3 +143,39 @@ def env_options(args: argparse.Namespace) -> dict[str, Any]:
 def print_json(data: Any) -> None:
     """Write one indented JSON object to stdout."""
     sys.stdout.write(json.dumps(data, indent=2) + "\n")
+
+
+def _writable_ancestor(path: Path, flag: str, text: str) -> None:
+    """The nearest existing folder above path must be a folder we may create entries in."""
+    parent = path.parent if path.parent != path else path
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UsageError(f"{flag}: got {text!r}, but {str(parent)!r} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag}: got {text!r}, but {str(parent)!r} is not writable")
+
+
+def check_output_dir(text: str, flag: str = "--out") -> Path:
+    """An output folder argument, checked before any work: a folder (or creatable as one)."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{flag}: got {text!r}, expected a folder (it is an existing file)")
+    if path.is_dir():
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise UsageError(f"{flag}: got {text!r}, but the folder is not writable")
+        _writable_ancestor(path, flag, text)  # its parent receives the staged copy
+    else:
+        _writable_ancestor(path, flag, text)
+    return path
+
+
+def check_output_file(text: str, flag: str) -> Path:
+    """An output file argument, checked before any work: not a folder, in a writable folder."""
+    path = Path(text)
+    if path.is_dir():
+        raise UsageError(f"{flag}: got {text!r}, expected a file name (it is an existing folder)")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UsageError(f"{flag}: got {text!r}, but the file is not writable")
+    _writable_ancestor(path, flag, text)
+    return path

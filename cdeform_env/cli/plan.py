@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from cdeform_env.cli.options import add_env_options, env_options, print_json
+from cdeform_env.cli.options import add_env_options, check_output_file, env_options, print_json
 from cdeform_env.common.errors import UsageError
 
 __all__ = ["cmd_plan", "register"]
@@ -79,6 +79,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     """Summarise (or, with --min-duration, search) a scenario's plan; unsafe ones are shown."""
     from cdeform_env.planner.summary import plan_summary
 
+    if args.mohr:
+        check_output_file(args.mohr, "--mohr")
     scenario = load_for_analysis(args.scenario, allow_unsafe=not args.min_duration)
     times = _times(args.at, scenario.episode_time) if args.at else []
     if args.min_duration:

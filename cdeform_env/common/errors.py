@@ -40,6 +40,7 @@ __all__ = [
     "UnsafePlanError",
     "UsageError",
     "ValidationError",
+    "excerpt",
 ]
 
 
@@ -54,7 +55,7 @@ class ValidationError(CdeformError):
         self.field = field
         self.value = value
         self.expected = expected
-        super().__init__(f"{field}: got {_short(value)}, expected {expected}")
+        super().__init__(f"{field}: got {excerpt(value)}, expected {expected}")
 
 
 class ScenarioError(ValidationError):
@@ -90,7 +91,14 @@ class ExportError(CdeformError):
 
 
 class PolicyFileError(CdeformError):
-    """A learned policy file is missing, corrupt, or made for a different observation layout."""
+    """A learned policy file is missing, corrupt, or made for a different observation layout.
+
+    ``field`` names the member or metadata key at fault (None when the message says it).
+    """
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        self.field = field
+        super().__init__(message)
 
 
 class LeaderboardError(CdeformError):
@@ -106,7 +114,7 @@ for _name in ("maxtuple", "maxlist", "maxarray", "maxdict", "maxset", "maxfrozen
     setattr(_EXCERPT, _name, 6)
 
 
-def _short(value: Any, limit: int = 120) -> str:
+def excerpt(value: Any, limit: int = 120) -> str:
     """A short excerpt of repr(value) for one-line error messages (never the whole value)."""
     try:
         text = _EXCERPT.repr(value)
@@ -114,3 +122,6 @@ def _short(value: Any, limit: int = 120) -> str:
         text = f"<{type(value).__name__}>"
     text = " ".join(text.split()) if "\n" in text else text
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+_short = excerpt  # the name used before excerpt() was public

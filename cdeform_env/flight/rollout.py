@@ -6,6 +6,11 @@ the latest), recording a snapshot per control step. It takes OBJECTS: the env (`
 and a controller with ``reset(seed)`` / ``act(observations)``; building them, and resolving a
 controller by name, is the caller's job (``cdeform_env.runs`` does it for the CLI, the
 leaderboard and training). The caller also owns the env: ``fly`` does not close it.
+
+The episode's size is known before the first step (episode time x control rate x drones), so
+a recording that would not fit is refused up front, with a ValidationError, instead of growing
+until memory runs out: at most :data:`MAX_RECORDED_AGENT_STEPS` agent-steps (about 180 bytes
+each: ~0.9 GB of arrays, twice that while they are stacked), or ``max_steps`` control steps.
 """
 
 from __future__ import annotations
@@ -14,9 +19,14 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from cdeform_env.common.errors import ValidationError
 from cdeform_env.flight.recording import Recorder, Recording
 
-__all__ = ["fly", "flight_meta"]
+__all__ = ["MAX_RECORDED_AGENT_STEPS", "check_episode_size", "fly", "flight_meta"]
+
+#: Most agent-steps (control steps x drones) one recorded flight may hold. paper-3d's 35 s are
+#: 14,000; grid-1024 may fly episodes of up to ~97 s.
+MAX_RECORDED_AGENT_STEPS = 5_000_000
 
 
 def flight_meta(env: Any, controller: Any, seed: int | None) -> dict[str, Any]:
@@ -49,6 +59,29 @@ def flight_meta(env: Any, controller: Any, seed: int | None) -> dict[str, Any]:
     }
 
 
+def check_episode_size(
+    episode_time: float, control_hz: float, n_drones: int, max_steps: int | None = None
+) -> int:
+    """The episode's control steps; ValidationError when it exceeds max_steps or the
+    recording limit MAX_RECORDED_AGENT_STEPS (checked before anything is flown)."""
+    steps = math.ceil(episode_time * control_hz - 1e-9)
+    if max_steps is not None and steps > max_steps:
+        raise ValidationError(
+            "max_steps",
+            max_steps,
+            f"at least the episode's {steps} control steps ({episode_time:g} s at "
+            f"{control_hz:g} Hz), or a shorter episode",
+        )
+    if steps * n_drones > MAX_RECORDED_AGENT_STEPS:
+        raise ValidationError(
+            "episode",
+            f"{steps} control steps x {n_drones} drones ({episode_time:g} s at {control_hz:g} Hz)",
+            f"at most {MAX_RECORDED_AGENT_STEPS} recorded agent-steps (shorten duration or "
+            "hold, or fly fewer drones)",
+        )
+    return steps
+
+
 def fly(
     env: Any,
     controller: Any,
@@ -56,12 +89,18 @@ def fly(
     seed: int = 0,
     meta: Mapping[str, Any] | None = None,
     progress: bool = False,
+    max_steps: int | None = None,
 ) -> Recording:
     """Fly one seeded episode of ``env`` with ``controller`` from reset to the end.
 
     ``meta`` entries replace or extend :func:`flight_meta`'s (e.g. the controller's spec as
-    the user wrote it, or the env options as given rather than as resolved).
+    the user wrote it, or the env options as given rather than as resolved). An episode longer
+    than ``max_steps`` control steps, or beyond MAX_RECORDED_AGENT_STEPS, is refused before
+    the first step.
     """
+    total = check_episode_size(
+        env.scenario.episode_time, env.options.control_hz, len(env.possible_agents), max_steps
+    )
     obs, _ = env.reset(seed=seed)
     controller.reset(seed=seed)
     info = flight_meta(env, controller, seed)
@@ -70,7 +109,6 @@ def fly(
     recorder.add(env.snapshot())
     bar = None
     if progress:
-        total = math.ceil(env.scenario.episode_time / env.control_dt - 1e-9)
         bar = _progress_bar(total, f"{env.scenario.name} / {info['controller']}")
     try:
         while env.agents:

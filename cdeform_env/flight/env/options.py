@@ -41,6 +41,12 @@ DEFAULT_MAX_TILT = math.radians(60.0)
 #: ASSUMPTION (no published unit-to-unit figure, docs/reference.md §7): real units differ by
 #: about +-3 % in mass (29-33 g as flown with batteries and decks) and likewise in thrust.
 UNIT_SPREAD = 0.03
+#: Largest side of an rgb_array image (pixels): 4096 x 4096 RGBA is 64 MB; (100000, 100000)
+#: makes PyBullet's renderer abort the whole process (std::bad_alloc), not raise.
+MAX_RENDER_SIDE = 4096
+#: Highest physics rate (Hz) and most neighbours per observation: bounds on the work per step.
+MAX_PHYSICS_HZ = 20_000
+MAX_NEIGHBORS = 1024
 
 #: The values each profile gives the options left unset (None). ``crazyflie``: the paper's
 #: hardware as it flies (Crazyflie 2.1 + Loco deck, motor lag, drag, ground effect, downwash,
@@ -112,7 +118,8 @@ class EnvOptions:
       flight/disturbance.py); 0 <= disturbance <= 0.1.
     - ``neighbors`` [3]: k nearest other live drones in each observation (k >= 0).
     - ``render_mode`` [None]: None | ``rgb_array`` | ``human`` (PyBullet GUI; needs a display).
-    - ``render_size`` [(640, 480)]: rgb_array image (width, height).
+    - ``render_size`` [(640, 480)]: rgb_array image (width, height), each 1 ... 4096 pixels
+      (:data:`MAX_RENDER_SIDE`; PyBullet aborts the process on an image it cannot allocate).
     - ``reward_weights`` [defaults of RewardWeights]: mapping of ``tracking, separation, crash,
       effort, tracking_scale`` or a :class:`~cdeform_env.flight.env.rewards.RewardWeights`.
     - ``max_tilt`` [60 deg = 1.047 rad]: tilt (rad) beyond which a drone is ``"tilt"``-crashed.
@@ -154,8 +161,8 @@ class EnvOptions:
         _choice("positioning", self.positioning, POSITIONING_KINDS)
         if self.render_mode is not None:
             _choice("render_mode", self.render_mode, (None, *RENDER_MODES))
-        s(self, "physics_hz", _int("physics_hz", self.physics_hz, 1))
-        s(self, "control_hz", _int("control_hz", self.control_hz, 1))
+        s(self, "physics_hz", _int("physics_hz", self.physics_hz, 1, MAX_PHYSICS_HZ))
+        s(self, "control_hz", _int("control_hz", self.control_hz, 1, MAX_PHYSICS_HZ))
         if self.physics_hz % self.control_hz:
             raise OptionError(
                 "control_hz", self.control_hz, f"a divisor of physics_hz = {self.physics_hz}"
@@ -182,7 +189,7 @@ class EnvOptions:
                 "None or seconds, 0 <= latency <= 1",
             )
             s(self, "latency", lat)
-        s(self, "neighbors", _int("neighbors", self.neighbors, 0))
+        s(self, "neighbors", _int("neighbors", self.neighbors, 0, MAX_NEIGHBORS))
         for name in ("ground_effect", "drag", "downwash", "motor_lag"):
             v = getattr(self, name)
             if not isinstance(v, (bool, np.bool_)):
@@ -197,11 +204,16 @@ class EnvOptions:
         size = self.render_size
         try:
             w, h = (int(v) for v in size)
-            valid = all(int(v) == v for v in size) and w > 0 and h > 0
-        except (TypeError, ValueError):
+            valid = all(int(v) == v for v in size) and 0 < w <= MAX_RENDER_SIDE
+            valid = (
+                valid and 0 < h <= MAX_RENDER_SIDE and not any(isinstance(v, bool) for v in size)
+            )
+        except (TypeError, ValueError, OverflowError):
             valid = False
         if not valid:
-            raise OptionError("render_size", size, "(width, height) positive integers")
+            raise OptionError(
+                "render_size", size, f"(width, height), integers in 1 ... {MAX_RENDER_SIDE}"
+            )
         s(self, "render_size", (w, h))
         s(self, "wind", parse_wind(self.wind))
         s(self, "reward_weights", RewardWeights.parse(self.reward_weights))
@@ -263,10 +275,11 @@ def _real(name: str, value: Any, in_range: Any, expected: str) -> float:
     return float(value)
 
 
-def _int(name: str, value: Any, low: int) -> int:
+def _int(name: str, value: Any, low: int, high: int | None = None) -> int:
     ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
     if not ok and isinstance(value, float) and value.is_integer():
         ok = True
-    if not ok or int(value) < low:
-        raise OptionError(name, value, f"an integer >= {low}")
+    if not ok or int(value) < low or (high is not None and int(value) > high):
+        expected = f"an integer >= {low}" if high is None else f"an integer in {low} ... {high}"
+        raise OptionError(name, value, expected)
     return int(value)

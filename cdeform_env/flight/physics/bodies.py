@@ -3,9 +3,8 @@ speed floor of bench/raw_floor.py, so both build identical worlds and issue iden
 
 from __future__ import annotations
 
-import pybullet as p
-
 from cdeform_env.flight.drone_models import DroneModel
+from cdeform_env.flight.physics.quiet import pybullet as p
 
 __all__ = ["SOLVER_ITERATIONS", "build_calls", "configure_client", "connect", "create_drone_bodies"]
 

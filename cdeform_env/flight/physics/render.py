@@ -6,7 +6,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import pybullet as p
+
+from cdeform_env.flight.physics.quiet import pybullet as p
 
 __all__ = ["Renderer"]
 

@@ -43,7 +43,6 @@ import math
 from typing import Any
 
 import numpy as np
-import pybullet as p
 
 from cdeform_env.flight.drone_models import DroneModel, get_drone_model
 from cdeform_env.flight.physics import aero
@@ -53,6 +52,7 @@ from cdeform_env.flight.physics.bodies import (
     connect,
     create_drone_bodies,
 )
+from cdeform_env.flight.physics.quiet import pybullet as p
 from cdeform_env.flight.physics.render import Renderer
 from cdeform_env.flight.physics.state import QUAT_TO_ROT, FlightView, WorldState, freeze
 
