@@ -9,7 +9,6 @@ accepts (cflib send_velocity_world_setpoint), so the same policy can fly hardwar
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from pathlib import Path
@@ -21,6 +20,7 @@ from numpy.typing import NDArray
 from agents.base import FloatArray, VectorController
 from agents.policy_file import check_mlp_layout, read_policy_npz
 from agents.ppo_features import FEATURE_DIM, FEATURES, features
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import atomic_path
 from cdeform_env.common.errors import PolicyFileError, excerpt
 
@@ -113,7 +113,7 @@ def save_policy(
     with atomic_path(path, ".npz") as tmp:  # numpy would append .npz to any other suffix
         np.savez_compressed(
             tmp,
-            meta_json=np.array(json.dumps(meta)),
+            meta_json=np.array(strict_json.dumps(meta)),
             **{k: np.asarray(v, dtype=np.float32) for k, v in arrays.items()},
         )
     return path

@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
-import json
 import platform
 import pstats
 import sys
@@ -49,6 +48,7 @@ from rich.table import Table  # noqa: E402
 import agents  # noqa: E402
 import cdeform_env  # noqa: E402
 from bench.raw_floor import raw_pybullet_floor  # noqa: E402
+from cdeform_env.common import strict_json  # noqa: E402
 
 GOALS = {"ratio_at_8": 0.7, "crazyflie_ratio_at_8": 0.5, "reset_ms_at_8": 10.0}
 PHYSICS_HZ, CONTROL_HZ = 500, 50
@@ -321,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
         "breakdown": brk,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    args.out.write_text(strict_json.dumps(result, indent=2) + "\n")
     console.print(f"wrote {args.out}")
     if args.profile:
         console.print(profile_loop(args.profile), markup=False, highlight=False)

@@ -28,7 +28,6 @@ Writes bench/results/fidelity.json.
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import sys
 import tempfile
@@ -46,6 +45,7 @@ from rich.progress import track  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 from bench.figure8 import figure8_curve, figure8_rows, write_poly7_csv  # noqa: E402
+from cdeform_env.common import strict_json  # noqa: E402
 from cdeform_env.flight.recording import Recording  # noqa: E402
 from cdeform_env.planner.scenario import Scenario, load_scenario  # noqa: E402
 from cdeform_env.runs import fly_scenario  # noqa: E402
@@ -292,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": time.perf_counter() - t0,
         "rows": rows,
     }
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    args.out.write_text(strict_json.dumps(result, indent=2) + "\n")
     console.print(f"wrote {args.out}")
     if args.write_docs:
         write_docs(rows, ROOT / "docs" / "fidelity.md")

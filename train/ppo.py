@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import atomic_copy
 from train.curve import plot_training_curve
 
@@ -298,7 +299,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                         "eval": {k: result[k] for k in EVAL_KEYS},
                     },
                 )
-            (out / "history.json").write_text(json.dumps(history, indent=1))
+            (out / "history.json").write_text(strict_json.dumps(history, indent=1))
             gm = result["geomean_rms_tracking_error"]
             print(
                 f"[eval] {self.num_timesteps} steps, {meta['wall_time_s']:.0f} s: "
@@ -326,7 +327,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     }
     if args.ship:
         summary["shipped"] = str(ship_policy(out, summary))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.json").write_text(strict_json.dumps(summary, indent=2))
     return summary
 
 
@@ -365,7 +366,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parse_args(argv)
     summary = train(args, argv)
-    print(json.dumps(summary, indent=2))
+    print(strict_json.dumps(summary, indent=2))
     return 0
 
 

@@ -13,12 +13,12 @@ imports ``train``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from cdeform_env.cli.options import add_env_options, check_output_dir, env_options
+from cdeform_env.common import strict_json
 from cdeform_env.common.errors import UsageError
 
 __all__ = ["cmd_export", "cmd_fly", "cmd_leaderboard", "cmd_train", "load_trainer", "register"]
@@ -145,7 +145,7 @@ def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
         max_steps=args.max_steps,
     )
     if args.json:
-        sys.stdout.write(json.dumps(result["metrics"], indent=2) + "\n")
+        sys.stdout.write(strict_json.dumps(result["metrics"], indent=2) + "\n")
     else:
         _print_scorecard(result["metrics"], scenario.name, args.controller)
         print(f"report: {result['files']['report']}")

@@ -10,12 +10,12 @@ called by the parser's ``format_help``), because importing the options imports t
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
 from typing import Any
 
+from cdeform_env.common import strict_json
 from cdeform_env.common.errors import OptionError, UsageError
 
 __all__ = [
@@ -142,7 +142,7 @@ def env_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def print_json(data: Any) -> None:
     """Write one indented JSON object to stdout."""
-    sys.stdout.write(json.dumps(data, indent=2) + "\n")
+    sys.stdout.write(strict_json.dumps(data, indent=2) + "\n")
 
 
 def _writable_ancestor(path: Path, flag: str, text: str) -> None:

@@ -9,7 +9,6 @@ input of the scorecard, the flight plots and the reports, and is stored as one `
 from __future__ import annotations
 
 import json
-import math
 import os
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
@@ -22,6 +21,7 @@ from numpy.typing import NDArray
 
 from cdeform_env.common.atomic import atomic_path
 from cdeform_env.common.errors import RecordingError
+from cdeform_env.common.strict_json import dumps, to_jsonable  # to_jsonable re-exported
 
 __all__ = [
     "ARRAY_FIELDS",
@@ -37,34 +37,6 @@ EVENT_KINDS = ("collision", "crash", "tilt", "out_of_arena")
 ARRAY_FIELDS = ("t", "agents", "position", "reference", "estimate", "velocity", "action", "alive")
 _VECTOR_FIELDS = ("position", "reference", "estimate", "velocity")
 TRAJECTORY_FILE = "trajectory.npz"
-
-
-def to_jsonable(obj: Any) -> Any:
-    """obj with numpy scalars/arrays, tuples, sets and paths turned into plain JSON types.
-
-    Non-finite floats become None so the output is strict JSON (no NaN / Infinity tokens).
-    """
-    if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, set, frozenset)):
-        items = sorted(obj, key=repr) if isinstance(obj, (set, frozenset)) else obj
-        return [to_jsonable(v) for v in items]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        value = float(obj)
-        return value if math.isfinite(value) else None
-    if isinstance(obj, (str, np.str_)):
-        return str(obj)
-    if isinstance(obj, os.PathLike):
-        return os.fspath(obj)
-    if obj is None:
-        return None
-    raise TypeError(f"{type(obj).__name__} is not JSON-serialisable: {obj!r}")
 
 
 def _normalise_event(event: Mapping[str, Any]) -> dict[str, Any]:
@@ -186,8 +158,8 @@ class Recording:
             path = path / TRAJECTORY_FILE
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays: dict[str, np.ndarray] = {name: getattr(self, name) for name in ARRAY_FIELDS}
-        arrays["events"] = np.array(json.dumps(to_jsonable(self.events)))
-        arrays["meta"] = np.array(json.dumps(to_jsonable(self.meta)))
+        arrays["events"] = np.array(dumps(self.events))
+        arrays["meta"] = np.array(dumps(self.meta))
         with atomic_path(path, ".tmp") as tmp, open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
         return path

@@ -10,7 +10,6 @@ into ``out_dir/entries/<controller>/<entry>-s<seed>/``.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import json
 import multiprocessing
 import os
 import pickle
@@ -19,7 +18,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from cdeform_env.common.atomic import atomic_write_bytes, atomic_write_text
+from cdeform_env.common import strict_json
+from cdeform_env.common.atomic import atomic_write_bytes, atomic_write_text, remove_stale_temps
 from cdeform_env.common.errors import LeaderboardError, ValidationError
 from cdeform_env.flight.recording import to_jsonable
 from cdeform_env.leaderboard.cache import cache_key, code_version, read_cache, write_cache
@@ -27,6 +27,7 @@ from cdeform_env.leaderboard.chart import chart_png
 from cdeform_env.leaderboard.ranking import RULE, rank_controllers
 from cdeform_env.leaderboard.render import CHART_FILE, render_html, render_markdown
 from cdeform_env.leaderboard.suites import SuiteEntry, suite_entries
+from cdeform_env.leaderboard.workers import die_with_parent
 
 __all__ = ["DEFAULT_OUT_DIR", "FlyFn", "run_leaderboard"]
 
@@ -99,6 +100,7 @@ def run_leaderboard(
     out_dir = Path(out_dir)
     cache_dir = out_dir / "cache"
     cache_dir.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(out_dir)  # what killed runs left (entries/*/.tmp-*, cache temp files)
     base_version = code_version()
     versions = {c: code_version(c, base=base_version) for c in controllers}
 
@@ -112,7 +114,7 @@ def run_leaderboard(
     results: dict[str, dict[str, Any]] = {}
     pending = []
     for task in tasks:
-        cached = read_cache(cache_dir / f"{task[3]}.json", task[3])
+        cached = read_cache(cache_dir / f"{task[3]}.json", task[3], versions[task[0]])
         if cached is None:
             pending.append(task)
         else:
@@ -155,7 +157,12 @@ def run_leaderboard(
                     ) from exc
             ctx = multiprocessing.get_context("spawn")
             workers = min(jobs, len(pending))
-            with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            with cf.ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=ctx,
+                initializer=die_with_parent,  # no orphans when this process is killed
+                initargs=(os.getpid(),),
+            ) as pool:
                 futures = {
                     pool.submit(
                         _fly_task,
@@ -205,7 +212,7 @@ def run_leaderboard(
         "ranking": rank_controllers(rows),
     }
     chart = chart_png(board)
-    atomic_write_text(out_dir / "leaderboard.json", json.dumps(board, indent=2) + "\n")
+    atomic_write_text(out_dir / "leaderboard.json", strict_json.dumps(board, indent=2) + "\n")
     atomic_write_bytes(out_dir / CHART_FILE, chart)
     atomic_write_text(out_dir / "leaderboard.md", render_markdown(board))
     atomic_write_text(out_dir / "leaderboard.html", render_html(board, chart))

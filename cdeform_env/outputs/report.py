@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 import os
 import shutil
@@ -20,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import staging_dir
 from cdeform_env.flight.recording import Recording, to_jsonable
 from cdeform_env.flight.scorecard import METRICS, scorecard
@@ -295,7 +295,7 @@ def write_flight_report(
         title = "Flight report" + (f": {' / '.join(bits)}" if bits else "")
     with staging_dir(out_dir) as tmp:
         metrics = scorecard(rec)
-        (tmp / REPORT_FILES["metrics"]).write_text(json.dumps(metrics, indent=2) + "\n")
+        (tmp / REPORT_FILES["metrics"]).write_text(strict_json.dumps(metrics, indent=2) + "\n")
         rec.save(tmp / REPORT_FILES["trajectory"])
         plots = {}
         for key, fn in (

@@ -28,6 +28,7 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike
 
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import staging_dir
 from cdeform_env.common.errors import ExportError
 from cdeform_env.outputs.export.polynomials import (
@@ -392,6 +393,6 @@ def export_scenario(
             kind="trajectories" if scenario.is_trajectory else "deformation",
         )
         manifest = {**result.to_dict(), "scenario": scenario.name}
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+        (tmp / MANIFEST).write_text(strict_json.dumps(manifest, indent=2) + "\n")
         _move_into_place(tmp, out_dir)
     return result
