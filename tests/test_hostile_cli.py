@@ -44,6 +44,7 @@ def _one_line(capsys) -> str:
         (["fly", "paper-2d", "--seed", "-1", "--out", "DIR/o"], "--seed: got -1"),
         (["leaderboard", "--seeds", "-3", "--out", "DIR/lb"], "--seeds: got -3"),
         (["plan", "T0YAML"], "t0: got"),
+        (["fly", "paper-2d", "--wind", "1e308,0,0", "--out", "DIR/o"], "wind.mean: got"),
     ],
 )
 def test_bad_arguments_are_one_line_naming_the_argument(tmp_path, capsys, args, fragment):

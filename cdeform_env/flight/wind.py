@@ -38,6 +38,11 @@ DEFAULT_CD_AREA = 2.0e-3  # m^2, ASSUMPTION (see module docstring)
 DEFAULT_TURBULENCE = 0.2
 DEFAULT_GUST_TAU = 2.0  # s
 _KEYS = ("mean", "gust_std", "gust_tau", "local_std", "cd_area")
+#: Bounds that keep every force finite (a hurricane is ~70 m/s): speeds and sigmas in m/s,
+#: CdA in m^2, tau in s.
+MAX_WIND_SPEED = 100.0
+MAX_CD_AREA = 1.0
+MAX_GUST_TAU = 1.0e5
 
 
 @dataclass(frozen=True)
@@ -52,15 +57,24 @@ class WindConfig:
 
     def __post_init__(self) -> None:
         mean = tuple(float(x) for x in np.asarray(self.mean, dtype=float).reshape(-1))
-        if len(mean) != 3 or not all(math.isfinite(x) for x in mean):
-            raise OptionError("wind.mean", self.mean, "3 finite numbers (m/s)")
+        if len(mean) != 3 or not all(math.isfinite(x) and abs(x) <= MAX_WIND_SPEED for x in mean):
+            raise OptionError(
+                "wind.mean", self.mean, f"3 finite numbers (m/s), each within +-{MAX_WIND_SPEED:g}"
+            )
         object.__setattr__(self, "mean", mean)
-        for name in ("gust_std", "local_std", "cd_area"):
+        for name, high in (
+            ("gust_std", MAX_WIND_SPEED),
+            ("local_std", MAX_WIND_SPEED),
+            ("cd_area", MAX_CD_AREA),
+        ):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise OptionError(f"wind.{name}", v, "a finite number >= 0")
-        if not (isinstance(self.gust_tau, (int, float)) and self.gust_tau > 0):
-            raise OptionError("wind.gust_tau", self.gust_tau, "a positive time (s)")
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool)
+            if not (ok and math.isfinite(v) and 0 <= v <= high):
+                raise OptionError(f"wind.{name}", v, f"a finite number in [0, {high:g}]")
+        tau = self.gust_tau
+        ok = isinstance(tau, (int, float)) and not isinstance(tau, bool)
+        if not (ok and math.isfinite(tau) and 0 < tau <= MAX_GUST_TAU):
+            raise OptionError("wind.gust_tau", tau, f"a positive time (s) <= {MAX_GUST_TAU:g}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (for metadata / JSON)."""

@@ -24,6 +24,10 @@ from cdeform_env.common.errors import OptionError
 
 __all__ = ["RewardFunction", "RewardWeights"]
 
+#: Largest weight and smallest tracking scale (m): rewards stay finite (no inf - inf, no 0 * inf).
+MAX_WEIGHT = 1.0e6
+MIN_TRACKING_SCALE = 1.0e-6
+
 
 @dataclass(frozen=True)
 class RewardWeights:
@@ -41,14 +45,16 @@ class RewardWeights:
             if v is None and f.name == "tracking_scale":
                 continue
             ok = isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
-            if not ok or not math.isfinite(float(v)) or float(v) < 0:
-                raise OptionError(f"reward_weights.{f.name}", v, "a finite number >= 0")
+            if not ok or not math.isfinite(float(v)) or not 0 <= float(v) <= MAX_WEIGHT:
+                raise OptionError(
+                    f"reward_weights.{f.name}", v, f"a finite number in [0, {MAX_WEIGHT:g}]"
+                )
             object.__setattr__(self, f.name, float(v))
-        if self.tracking_scale is not None and self.tracking_scale <= 0:
+        if self.tracking_scale is not None and self.tracking_scale < MIN_TRACKING_SCALE:
             raise OptionError(
                 "reward_weights.tracking_scale",
                 self.tracking_scale,
-                "a positive length (m) or None",
+                f"a positive length (m) >= {MIN_TRACKING_SCALE:g}, or None",
             )
 
     @classmethod
