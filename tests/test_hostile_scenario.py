@@ -168,3 +168,48 @@ def test_too_many_drones_and_python_bombs():
     with pytest.raises(ScenarioError, match="levels"):
         check_structure({"name": cyclic})
     assert len(excerpt(shared)) <= 120  # the excerpt never walks the whole value
+
+
+def _trajectory_yaml(tmp_path, rows, name="t"):
+    from conftest import write_poly7_csv
+
+    write_poly7_csv(tmp_path / f"{name}.csv", rows)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(
+        f"trajectories: {{cf1: {name}.csv}}\nrelative: true\ninitial_positions: [[1, 1, 1]]\n"
+    )
+    return path
+
+
+def test_trajectory_csvs_are_bounded(tmp_path, capsys):
+    from conftest import figure8_rows
+
+    from cdeform_env.cli import main
+
+    huge = figure8_rows()
+    huge[3, 5] = 1e300  # one coefficient: positions of 1e298 m, overflow when squared
+    long = figure8_rows()
+    long[:, 0] = 1e5  # pieces of 1e5 s each
+    for rows, fragment in ((huge, "row 5"), (long, "at most 100000 s")):
+        with pytest.raises(ScenarioError, match=fragment) as info:
+            load_scenario(_trajectory_yaml(tmp_path, rows))
+        assert info.value.field.startswith("trajectories.cf1")
+    assert main(["plan", str(_trajectory_yaml(tmp_path, huge, "h"))]) == 2
+    assert capsys.readouterr().err.count("\n") == 1  # no overflow warning on stderr
+    big = tmp_path / "big.csv"
+    big.write_text("Duration" + ",0" * 32 + "\n" + ("1" + ",0" * 32 + "\n") * 20_000)
+    (tmp_path / "big.yaml").write_text("trajectories: {cf1: big.csv}\n")
+    with pytest.raises(ScenarioError, match="at most 1048576 bytes"):
+        load_scenario(tmp_path / "big.yaml")
+
+
+def test_an_export_folder_with_a_crazyflies_yaml_bomb(tmp_path, capsys):
+    from cdeform_env.cli import main
+
+    out = tmp_path / "ex"
+    assert main(["export", "crazyswarm", "paper-2d", "--out", str(out)]) == 0
+    (out / "crazyflies.yaml").write_text("crazyflies: " + alias_bomb() + "\n")
+    capsys.readouterr()
+    assert main(["plan", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "crazyflies.yaml" in err and "aliases counted" in err

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cdeform_env.common.errors import ScenarioError
-from cdeform_env.planner.limits import MAX_FILE_BYTES
+from cdeform_env.planner.limits import MAX_ABS, MAX_FILE_BYTES, MAX_TIME
 
 __all__ = [
     "AXES",
@@ -209,6 +209,7 @@ def parse_poly7_csv(text: str, *, agent: str, source: str) -> PolyPieces:
                 "a positive piece duration (s) in column 1 (Duration)",
             )
     pieces = PolyPieces(values[:, 0], values[:, 1:].reshape(-1, len(AXES), DEGREE + 1), source)
+    _check_bounded(pieces, [n for n, _ in rows[1:]], where)
     ends = polyval(pieces.coeffs[:-1, :3], pieces.durations[:-1])  # (n - 1, 3)
     jumps = np.linalg.norm(pieces.coeffs[1:, :3, 0] - ends, axis=1)
     bad = np.flatnonzero(jumps > JUMP_TOL)
@@ -221,6 +222,33 @@ def parse_poly7_csv(text: str, *, agent: str, source: str) -> PolyPieces:
             f"{JUMP_TOL * 100:g} cm): a jump would step the drone's setpoint",
         )
     return pieces
+
+
+#: Largest |derivative| (m/s, m/s^2) a piece may reach: far beyond any drone, float32-safe.
+MAX_RATE = 1.0e9
+
+
+def _check_bounded(pieces: PolyPieces, row_numbers: list[int], where: str) -> None:
+    """Durations within MAX_TIME; each piece's x, y, z within MAX_ABS and its velocity and
+    acceleration within MAX_RATE (sampled at 9 points per piece), so a plan of these pieces
+    stays finite everywhere (no overflow warnings, no inf in observations)."""
+    total = pieces.total_duration
+    if total > MAX_TIME:
+        raise ScenarioError(f"{where})", f"{total:.6g} s", f"pieces lasting at most {MAX_TIME:g} s")
+    frac = np.linspace(0.0, 1.0, 9)
+    s = pieces.durations[:, None] * frac  # (n, 9)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for order, bound, what in ((0, MAX_ABS, "m"), (1, MAX_RATE, "m/s"), (2, MAX_RATE, "m/s^2")):
+            vals = polyval(pieces.coeffs[:, None, :3, :], s, order)  # (n, 9, 3)
+            bad = ~(np.abs(vals) <= bound).all(axis=(1, 2))
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                name = ("positions", "velocities", "accelerations")[order]
+                raise ScenarioError(
+                    f"{where}, row {row_numbers[k]})",
+                    f"{name} up to {float(np.nanmax(np.abs(vals[k]))):.3g} {what}",
+                    f"{name} within {bound:g} {what} (finite; check the coefficients)",
+                )
 
 
 def read_poly7_csv(path: str | Path, *, agent: str) -> PolyPieces:
