@@ -30,6 +30,7 @@ __all__ = [
     "MAX_HIDDEN",
     "MAX_LAYERS",
     "MAX_MEMBER_BYTES",
+    "MAX_TOTAL_BYTES",
     "META_MEMBER",
     "check_mlp_layout",
     "read_policy_npz",
@@ -37,6 +38,8 @@ __all__ = [
 
 #: Largest member read (bytes): the shipped policy's biggest array is 16 kB.
 MAX_MEMBER_BYTES = 64 << 20
+#: Most bytes read from one policy file in all (declared sizes, checked before reading).
+MAX_TOTAL_BYTES = 256 << 20
 #: Largest metadata JSON (bytes).
 MAX_META_BYTES = 1 << 20
 #: Most hidden layers, and widest hidden layer, of an MLP policy.
@@ -101,10 +104,15 @@ def read_policy_npz(
             names = [n[: -len(".npy")] for n in zf.namelist() if n.endswith(".npy")]
             if META_MEMBER not in names:
                 raise _fail(path, META_MEMBER, "missing (not a cdeform policy file)")
+            chosen = [n for n in names if n != META_MEMBER and wanted(n)]
+            total = sum(zf.getinfo(f"{n}.npy").file_size for n in chosen)
+            if total > MAX_TOTAL_BYTES:
+                raise _fail(
+                    path, "file", f"{total} bytes of arrays, expected at most {MAX_TOTAL_BYTES}"
+                )
             raw_meta = _read_member(zf, path, META_MEMBER)
-            for name in names:
-                if name != META_MEMBER and wanted(name):
-                    arrays[name] = _read_member(zf, path, name).astype(np.float64)
+            for name in chosen:
+                arrays[name] = _read_member(zf, path, name).astype(np.float64)
     except PolicyFileError:
         raise
     except (zipfile.BadZipFile, zlib.error, OSError, ValueError, EOFError, KeyError) as exc:
