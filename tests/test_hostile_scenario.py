@@ -208,8 +208,33 @@ def test_an_export_folder_with_a_crazyflies_yaml_bomb(tmp_path, capsys):
 
     out = tmp_path / "ex"
     assert main(["export", "crazyswarm", "paper-2d", "--out", str(out)]) == 0
+    good = (out / "crazyflies.yaml").read_text()
     (out / "crazyflies.yaml").write_text("crazyflies: " + alias_bomb() + "\n")
     capsys.readouterr()
     assert main(["plan", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "crazyflies.yaml" in err and "aliases counted" in err
+    (out / "crazyflies.yaml").write_text(good)
+    (out / "export.json").write_text("[" * 100_000 + "]" * 100_000)  # RecursionError in json
+    assert main(["plan", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "export.json" in err
+
+
+def test_a_recording_with_deeply_nested_json_is_a_recording_error(tmp_path):
+    from cdeform_env.common.errors import RecordingError
+    from cdeform_env.flight.recording import Recording
+
+    arrays = {k: np.zeros((1, 1, 3)) for k in ("position", "reference", "estimate", "velocity")}
+    np.savez(
+        tmp_path / "trajectory.npz",
+        t=np.zeros(1),
+        agents=np.array(["cf1"]),
+        action=np.zeros((1, 1, 3)),
+        alive=np.ones((1, 1), bool),
+        events=np.array("[" * 100_000 + "]" * 100_000),
+        meta=np.array("{}"),
+        **arrays,
+    )
+    with pytest.raises(RecordingError, match="not a readable recording"):
+        Recording.load(tmp_path)

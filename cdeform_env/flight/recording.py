@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cdeform_env.common.atomic import atomic_path
-from cdeform_env.common.errors import RecordingError
+from cdeform_env.common.errors import RecordingError, excerpt
 from cdeform_env.common.strict_json import dumps, to_jsonable  # to_jsonable re-exported
 
 __all__ = [
@@ -182,8 +182,10 @@ class Recording:
                 meta = json.loads(str(data["meta"]))
         except RecordingError:
             raise
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-            raise RecordingError(f"{path}: not a readable recording ({exc})") from None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, RecursionError) as exc:
+            raise RecordingError(
+                f"{path}: not a readable recording ({excerpt(str(exc))})"
+            ) from None
         try:
             return cls(**arrays, events=events, meta=meta)
         except ValueError as exc:

@@ -292,7 +292,7 @@ def _is_previous_export(path: Path) -> bool:
     manifest = path / MANIFEST
     try:
         return json.loads(manifest.read_text()).get("generator") == GENERATOR
-    except (OSError, ValueError, AttributeError):
+    except (OSError, ValueError, AttributeError, RecursionError):
         return False
 
 

@@ -106,7 +106,7 @@ def load_export_folder(
     if (path / MANIFEST).is_file():
         try:
             manifest = json.loads((path / MANIFEST).read_text())
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):
             raise ExportError(f"{path / MANIFEST}: not readable JSON") from None
         if not isinstance(manifest, dict) or manifest.get("generator") != GENERATOR:
             raise ExportError(f"{path / MANIFEST}: not a `{GENERATOR}` manifest")
