@@ -45,6 +45,8 @@ def _one_line(capsys) -> str:
         (["leaderboard", "--seeds", "-3", "--out", "DIR/lb"], "--seeds: got -3"),
         (["plan", "T0YAML"], "t0: got"),
         (["fly", "paper-2d", "--wind", "1e308,0,0", "--out", "DIR/o"], "wind.mean: got"),
+        (["leaderboard", "--controllers", "os:system", "--out", "DIR/lb"], "controller class"),
+        (["plan", "paper-2d", "--min-duration", "--controller", "os:system"], "controller class"),
     ],
 )
 def test_bad_arguments_are_one_line_naming_the_argument(tmp_path, capsys, args, fragment):
