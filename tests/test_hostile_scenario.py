@@ -238,3 +238,38 @@ def test_a_recording_with_deeply_nested_json_is_a_recording_error(tmp_path):
     )
     with pytest.raises(RecordingError, match="not a readable recording"):
         Recording.load(tmp_path)
+
+
+KEYFRAMED = {
+    "initial_positions": [[1.0, 1, 1], [2, 1, 1], [1, 2, 1], [1, 1, 2]],
+    "keyframes": [{"principal_strains": [1.1, 0.9, 0.9], "duration": 2.0}],
+}
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"duration": 1e-300}, "keyframes"),  # r'' of that segment ~ 1/T^2
+        ({"hold": 1e308}, "keyframes"),
+        ({"translation": [1e300, 0, 0]}, "keyframes"),
+        ({"principal_strains": [1e7, 1, 1]}, "keyframes"),
+    ],
+)
+def test_keyframe_numbers_are_bounded(change, field):
+    data = {**KEYFRAMED, "keyframes": [{**KEYFRAMED["keyframes"][0], **change}]}
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(data)
+    assert info.value.field.startswith(field) or info.value.field in ("duration", "hold")
+
+
+def test_keyframe_and_obstacle_counts_are_bounded():
+    from cdeform_env.planner.limits import MAX_KEYFRAMES, MAX_OBSTACLES
+
+    frames = [KEYFRAMED["keyframes"][0]] * (MAX_KEYFRAMES + 1)
+    with pytest.raises(ScenarioError, match=f"at most {MAX_KEYFRAMES}") as info:
+        load_scenario({**KEYFRAMED, "keyframes": frames})
+    assert info.value.field == "keyframes"
+    pole = {"cylinder": {"center": [50.0, 50.0, 1.0], "radius": 0.1, "height": 1.0}}
+    with pytest.raises(ScenarioError, match=f"at most {MAX_OBSTACLES}") as info:
+        load_scenario({**KEYFRAMED, "obstacles": [pole] * (MAX_OBSTACLES + 1)})
+    assert info.value.field == "obstacles"

@@ -117,7 +117,10 @@ for _name in ("maxtuple", "maxlist", "maxarray", "maxdict", "maxset", "maxfrozen
 def excerpt(value: Any, limit: int = 120) -> str:
     """A short excerpt of repr(value) for one-line error messages (never the whole value)."""
     try:
-        text = _EXCERPT.repr(value)
+        if isinstance(value, str):  # the head of a string, as before (its repr is cut below)
+            text = repr(value[: 2 * limit])
+        else:
+            text = _EXCERPT.repr(value)
     except Exception:  # a broken __repr__ must not hide the error being reported
         text = f"<{type(value).__name__}>"
     text = " ".join(text.split()) if "\n" in text else text

@@ -9,7 +9,8 @@ bounded before any work proportional to it is done:
 - a mapping given from Python is walked once, iteratively, and refused at the same depth and
   node counts (:func:`check_structure`; the walk stops at the limit, so a shared-reference
   "bomb" costs O(limit));
-- at most :data:`MAX_DRONES` drones;
+- at most :data:`MAX_DRONES` drones, :data:`MAX_KEYFRAMES` keyframes, :data:`MAX_OBSTACLES`
+  obstacles;
 - every real number of a validated scenario, in any field (today's and those added later), is
   finite and within ``|x| <= MAX_ABS`` (:func:`check_numbers`, run by a ``"*"`` field validator),
   times lie in [0, :data:`MAX_TIME`] and a duration is at least :data:`MIN_DURATION`: with
@@ -34,7 +35,9 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_DRONES",
     "MAX_FILE_BYTES",
+    "MAX_KEYFRAMES",
     "MAX_NODES",
+    "MAX_OBSTACLES",
     "MAX_TIME",
     "MIN_DURATION",
     "check_numbers",
@@ -49,6 +52,10 @@ MAX_DEPTH = 24
 MAX_NODES = 200_000
 #: Most drones in one scenario (grid-N's largest lattice).
 MAX_DRONES = 1024
+#: Most keyframes and most obstacles of one scenario (each costs a plan segment or a
+#: clearance check against every drone).
+MAX_KEYFRAMES = 256
+MAX_OBSTACLES = 256
 #: Largest magnitude of any real number of a scenario (m, rad, strain ratios).
 MAX_ABS = 1.0e6
 #: Longest t0, duration or hold (s): 100,000 s (> 27 h).
