@@ -24,7 +24,12 @@ def _import_quietly() -> ModuleType:
         sys.stderr.flush()
     except (AttributeError, OSError, ValueError):  # a closed or replaced stderr
         pass
-    saved = os.dup(2)
+    try:
+        saved = os.dup(2)
+    except OSError:  # no fd 2 at all: nothing to keep the banner off
+        import pybullet as module
+
+        return module
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, 2)
