@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shlex
 import subprocess
@@ -43,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import atomic_copy, atomic_path
 from cdeform_env.common.errors import UsageError
 from train.curve import plot_training_curve
@@ -359,7 +361,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                         "eval": {k: result[k] for k in EVAL_KEYS},
                     },
                 )
-            (out / "history.json").write_text(json.dumps(history, indent=1))
+            (out / "history.json").write_text(strict_json.dumps(history, indent=1))
             gm = result["geomean_rms_tracking_error"]
             print(
                 f"[eval] {self.num_timesteps} steps, {meta['wall_time_s']:.0f} s: "
@@ -392,7 +394,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     }
     if args.ship:
         summary["shipped"] = str(ship_policy(out, summary))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.json").write_text(strict_json.dumps(summary, indent=2))
     return summary
 
 
@@ -415,7 +417,12 @@ def _resumed_history(resume: Path, out: Path) -> tuple[list[dict[str, Any]], dic
     history = json.loads(path.read_text()) if path.is_file() else []
     best: dict[str, Any] = {}
     if history and (resume / "best.npz").is_file():
-        top = min(history, key=lambda h: h["eval"]["key"])
+
+        def key(h: dict[str, Any]) -> tuple[float, float]:
+            failed, rms = h["eval"]["key"]  # strict JSON writes a missing rms as null
+            return (failed, math.inf if rms is None else rms)
+
+        top = min(history, key=key)
         best = {**top["eval"], "timesteps": top["timesteps"]}
         if out.resolve() != resume.resolve():
             atomic_copy(resume / "best.npz", out / "best.npz")
@@ -458,7 +465,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     require_train_extra()
     summary = train(args, argv)
-    print(json.dumps(summary, indent=2))
+    print(strict_json.dumps(summary, indent=2))
     return 0
 
 
