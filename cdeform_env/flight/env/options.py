@@ -27,6 +27,7 @@ __all__ = [
     "ACTION_TYPES",
     "ONBOARD_CONTROLLERS",
     "POSITIONING_KINDS",
+    "PHYSICS_BACKENDS",
     "PROFILES",
     "REFERENCE_MODES",
     "RENDER_MODES",
@@ -34,6 +35,8 @@ __all__ = [
 ]
 
 REFERENCE_MODES = ("global", "leaders")
+#: Physics backends: PyBullet (the reference) or the numpy batched integrator (physics/batched.py).
+PHYSICS_BACKENDS = ("pybullet", "batched")
 RENDER_MODES = ("rgb_array", "human")
 #: Tilt beyond which a drone counts as crashed (rad). ASSUMPTION: a Crazyflie's firmware
 #: declares itself tumbled at roughly this tilt; recovering from more is unrealistic.
@@ -116,6 +119,9 @@ class EnvOptions:
     - ``reward_weights`` [defaults of RewardWeights]: mapping of ``tracking, separation, crash,
       effort, tracking_scale`` or a :class:`~cdeform_env.flight.env.rewards.RewardWeights`.
     - ``max_tilt`` [60 deg = 1.047 rad]: tilt (rad) beyond which a drone is ``"tilt"``-crashed.
+    - ``physics`` [``"pybullet"``]: the physics backend, ``pybullet`` (the reference) or
+      ``batched`` (the same dynamics integrated in numpy, flight/physics/batched.py: no
+      rendering; what the vector env of many teams uses).
     """
 
     profile: str = "crazyflie"
@@ -139,6 +145,7 @@ class EnvOptions:
     render_size: tuple[int, int] = (640, 480)
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
     max_tilt: float = DEFAULT_MAX_TILT
+    physics: str = "pybullet"
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -152,8 +159,13 @@ class EnvOptions:
         _choice("onboard", self.onboard, ONBOARD_CONTROLLERS)
         _choice("reference", self.reference, REFERENCE_MODES)
         _choice("positioning", self.positioning, POSITIONING_KINDS)
+        _choice("physics", self.physics, PHYSICS_BACKENDS)
         if self.render_mode is not None:
             _choice("render_mode", self.render_mode, (None, *RENDER_MODES))
+            if self.physics == "batched":
+                raise OptionError(
+                    "render_mode", self.render_mode, "None with physics='batched' (no renderer)"
+                )
         s(self, "physics_hz", _int("physics_hz", self.physics_hz, 1))
         s(self, "control_hz", _int("control_hz", self.control_hz, 1))
         if self.physics_hz % self.control_hz:

@@ -48,6 +48,7 @@ from cdeform_env.flight.env.reference import make_reference
 from cdeform_env.flight.env.rewards import RewardFunction
 from cdeform_env.flight.estimation.kalman import OnboardEstimator
 from cdeform_env.flight.estimation.positioning import estimator_config, positioning_noise
+from cdeform_env.flight.physics.batched import BatchedWorld
 from cdeform_env.flight.physics.state import WorldState
 from cdeform_env.flight.physics.world import PhysicsWorld
 from cdeform_env.flight.wind import WindModel
@@ -111,16 +112,17 @@ class CdeformParallelEnv(ParallelEnv):
         gui = opt.render_mode == "human"
         if gui:
             _check_display()
-        self._world = PhysicsWorld(
-            n,
-            self.drone_model,
-            opt.physics_hz,
-            ground_effect=opt.ground_effect,
-            drag=opt.drag,
-            downwash=opt.downwash,
-            motor_lag=opt.motor_lag,
-            gui=gui,
-        )
+        effects = {
+            "ground_effect": opt.ground_effect,
+            "drag": opt.drag,
+            "downwash": opt.downwash,
+            "motor_lag": opt.motor_lag,
+        }
+        self._world: PhysicsWorld | BatchedWorld
+        if opt.physics == "batched":
+            self._world = BatchedWorld(n, self.drone_model, opt.physics_hz, **effects)
+        else:
+            self._world = PhysicsWorld(n, self.drone_model, opt.physics_hz, gui=gui, **effects)
         self._rng = np.random.default_rng()
         self._step_count = 0
         self._ready = False
@@ -336,8 +338,8 @@ class CdeformParallelEnv(ParallelEnv):
             self._stack.select(name)
 
     @property
-    def world(self) -> PhysicsWorld:
-        """The physics world (for tools that need PyBullet directly)."""
+    def world(self) -> PhysicsWorld | BatchedWorld:
+        """The physics world (PyBullet's, or the batched backend's with physics='batched')."""
         return self._world
 
     def world_state(self) -> WorldState:

@@ -1,0 +1,466 @@
+"""The batched physics backend: every drone of every team in one numpy pass (no PyBullet).
+
+:class:`BatchedWorld` holds ``n_teams x n_drones`` Crazyflies as arrays with one leading axis
+of ``M = n_teams * n_drones`` rows (team ``b`` owns rows ``b*N .. b*N + N - 1``) and integrates
+the same rigid-body dynamics :class:`~cdeform_env.flight.physics.world.PhysicsWorld` asks of
+PyBullet, with the same force calls (read world.py): per rotor a body-frame force
+``(cx, cy, t_i + cz)`` at the rotor position (``t_i = kf rpm_i^2``, ground-effect gain, ``c``
+the body-frame quarter of the centre-of-mass force: wind, disturbance, drag, downwash), the
+yaw reaction torque ``km sum(spin_i rpm_i^2)`` about body z, gravity, no damping. Integration is
+PyBullet's (Bullet multibody, double precision): explicit accelerations from the current state
+(rotational ``I w' = tau - w x I w`` in the body frame), velocities first, then positions and
+the attitude from the NEW velocities (semi-implicit Euler), the quaternion advanced by the
+exact rotation of ``w dt``. Motor lag, the aerodynamic hold at ``aero_hz``, inactive drones
+(motors off, no forces) and parking follow world.py line by line.
+
+Contacts are not a constraint solver: ground contact is the lowest point of the drone's
+cylinder at or below ``CONTACT_MARGIN`` (it then rests: lifted onto the plane, velocities
+zeroed), drone-drone contact is two cylinders of the same team overlapping within the margin
+(level-cylinder test: horizontal centre distance < 2r and vertical < h). The env ends both
+kinds of drones at once (collision, crash) and parks them, so only the events matter, and
+those are the ones PyBullet reports (tests/test_batched_backend.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cdeform_env.flight.drone_models import DroneModel, get_drone_model
+from cdeform_env.flight.physics import aero
+from cdeform_env.flight.physics.state import FlightView, WorldState, quat_to_rotation, rotation_to_rpy
+
+__all__ = ["CONTACT_MARGIN", "BatchedWorld", "team_downwash"]
+
+#: PyBullet reports contact points up to about a millimetre apart (measured with the cylinder
+#: bodies of bodies.py: ground contact at 0.5 mm above the plane, drones 1 mm apart in x).
+CONTACT_MARGIN = 1.5e-3
+
+
+def team_downwash(
+    positions: np.ndarray, model: DroneModel, active: np.ndarray | None = None
+) -> np.ndarray:
+    """:func:`aero.downwash_forces` of every team at once: ``positions`` (B, N, 3) -> (B, N, 3).
+
+    The same bounded gym-pybullet-drones model, pairs only within a team (dense (B, N, N)).
+    """
+    pos = np.asarray(positions, dtype=float)
+    b, n, _ = pos.shape
+    out = np.zeros((b, n, 3))
+    if n < 2:
+        return out
+    c1, c2, c3 = model.downwash
+    z = pos[:, :, 2]
+    dz = z[:, None, :] - z[:, :, None]  # [b, i, j] = z_j - z_i
+    mask = (dz > 0.0) & (dz <= aero.DOWNWASH_DZ_MAX)
+    if active is not None:
+        act = np.asarray(active, dtype=bool).reshape(b, n)
+        mask &= act[:, :, None] & act[:, None, :]
+    if not mask.any():
+        return out
+    dzp = np.maximum(dz, aero.DOWNWASH_DZ_MIN)
+    d = pos[:, None, :, :2] - pos[:, :, None, :2]
+    dxy2 = (d * d).sum(axis=3)
+    alpha = np.minimum(
+        (c1 * (model.prop_radius / 4.0) ** 2) / (dzp * dzp),
+        aero.DOWNWASH_MAX_WEIGHTS * model.weight,
+    )
+    beta = np.maximum(c2 * dzp + c3, aero.DOWNWASH_BETA_MIN)
+    gauss = np.exp(-0.5 * np.fmin(dxy2 / (beta * beta), 1e4))
+    out[:, :, 2] = -np.where(mask, alpha * gauss, 0.0).sum(axis=2)
+    return out
+
+
+class BatchedWorld:
+    """``n_teams`` teams of ``n_drones`` drones of one model, integrated in numpy.
+
+    The API is :class:`PhysicsWorld`'s (``reset``, ``step``, ``flight_state``, ``state``,
+    ``contacts``, ``park``, ``kf``, ``masses``, ``time``), over all M rows; ``reset_rows``
+    restarts chosen rows (the teams a vector env resets). Contact pairs are global row indices.
+    """
+
+    def __init__(
+        self,
+        n_drones: int,
+        model: DroneModel | str,
+        physics_hz: int = 240,
+        *,
+        n_teams: int = 1,
+        ground_effect: bool = False,
+        drag: bool = False,
+        downwash: bool = False,
+        motor_lag: bool = False,
+        aero_hz: int = 100,
+    ) -> None:
+        for name, v in (("n_drones", n_drones), ("n_teams", n_teams), ("physics_hz", physics_hz)):
+            if int(v) != v or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        self.team_size = int(n_drones)
+        self.n_teams = int(n_teams)
+        self.n_drones = self.team_size * self.n_teams  # rows, as PhysicsWorld.n_drones
+        self.model = get_drone_model(model)
+        self.physics_hz = int(physics_hz)
+        self.dt = 1.0 / self.physics_hz
+        self.ground_effect, self.drag = bool(ground_effect), bool(drag)
+        self.downwash, self.motor_lag = bool(downwash), bool(motor_lag)
+        self.aero_hz = int(aero_hz)
+        self.aero_every = max(1, round(self.physics_hz / self.aero_hz))
+        m, mod = self.n_drones, self.model
+        self._lag = math.exp(-self.dt / mod.motor_time_constant)
+        self._km_spin = mod.km * np.asarray(mod.spin_directions)
+        rp = mod.rotor_positions
+        # body torque (x, y) of the rotor thrusts: tau_x = sum y_i t_i, tau_y = -sum x_i t_i
+        self._arm = np.stack([rp[:, 1], -rp[:, 0]], axis=1)  # (4, 2)
+        self._half_h = 0.5 * mod.collision_height
+        self._r = mod.collision_radius
+        self._g = np.array([0.0, 0.0, -mod.g])
+        self._pos = np.zeros((m, 3))
+        self._quat = np.tile([0.0, 0.0, 0.0, 1.0], (m, 1))
+        self._vel = np.zeros((m, 3))
+        self._wb = np.zeros((m, 3))  # body rates
+        self._rpm = np.zeros((m, 4))
+        self._mass_scale = np.ones(m)
+        self._kf = np.full(m, mod.kf)
+        self._update_inertia()
+        self._aero: tuple[int, np.ndarray, np.ndarray | None] | None = None
+        self._view: FlightView | None = None
+        self.step_count = 0
+        for i in range(m):  # parked in a row on the ground, as bodies.py builds them
+            self._pos[i] = (4.0 * self._r * i, 0.0, self._half_h)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def kf(self) -> np.ndarray:
+        """Per-drone thrust coefficient (M,) after domain randomisation."""
+        return self._kf.copy()
+
+    @property
+    def masses(self) -> np.ndarray:
+        """Per-drone mass (M,) after domain randomisation."""
+        return self.model.mass * self._mass_scale
+
+    @property
+    def time(self) -> float:
+        """Simulated time since the last full reset (s)."""
+        return self.step_count * self.dt
+
+    @property
+    def closed(self) -> bool:
+        return False
+
+    def _update_inertia(self) -> None:
+        mod = self.model
+        self._inv_mass = 1.0 / (mod.mass * self._mass_scale)
+        self._inertia = mod.inertia[None, :] * self._mass_scale[:, None]  # (M, 3)
+        self._inv_inertia = 1.0 / self._inertia
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self,
+        positions: np.ndarray,
+        *,
+        mass_scale: np.ndarray | None = None,
+        kf_scale: np.ndarray | None = None,
+        rpm0: np.ndarray | None = None,
+    ) -> None:
+        """Every row to ``positions`` (M, 3), level, at rest (see PhysicsWorld.reset)."""
+        self.reset_rows(
+            np.ones(self.n_drones, dtype=bool),
+            positions,
+            mass_scale=mass_scale,
+            kf_scale=kf_scale,
+            rpm0=rpm0,
+        )
+        self.step_count = 0
+
+    def reset_rows(
+        self,
+        rows: np.ndarray,
+        positions: np.ndarray,
+        *,
+        mass_scale: np.ndarray | None = None,
+        kf_scale: np.ndarray | None = None,
+        rpm0: np.ndarray | None = None,
+    ) -> None:
+        """Rows ``rows`` ((M,) bool) to ``positions`` (k, 3), level, at rest; the rest untouched.
+
+        ``mass_scale``, ``kf_scale`` (k,) and ``rpm0`` (k, 4) as in :meth:`reset`.
+        """
+        rows = np.asarray(rows, dtype=bool).reshape(self.n_drones)
+        k = int(rows.sum())
+        pos = _finite(positions, (k, 3), "positions")
+        ms = np.ones(k) if mass_scale is None else _finite(mass_scale, (k,), "mass_scale")
+        ks = np.ones(k) if kf_scale is None else _finite(kf_scale, (k,), "kf_scale")
+        if np.any(ms <= 0) or np.any(ks <= 0):
+            raise ValueError("mass_scale and kf_scale must be positive")
+        if rpm0 is None:
+            rpm = np.full((k, 4), self.model.hover_rpm)
+        else:
+            rpm = np.clip(_finite(rpm0, (k, 4), "rpm0"), 0.0, self.model.max_rpm)
+        self._pos[rows] = pos
+        self._quat[rows] = (0.0, 0.0, 0.0, 1.0)
+        self._vel[rows] = 0.0
+        self._wb[rows] = 0.0
+        self._rpm[rows] = rpm
+        self._mass_scale[rows] = ms
+        self._kf[rows] = self.model.kf * ks
+        self._update_inertia()
+        self._aero = None
+        self._view = None
+
+    # ------------------------------------------------------------------ state
+    def flight_state(self) -> FlightView:
+        """Position, velocity, rpy, body rates and rotation of every row (read-only, cached
+        until the next step)."""
+        fv = self._view
+        if fv is None:
+            rot = quat_to_rotation(self._quat)
+            arrays = (self._pos.copy(), self._vel.copy(), rotation_to_rpy(rot), self._wb.copy())
+            for a in (*arrays, rot):
+                a.flags.writeable = False
+            fv = self._view = FlightView(
+                position=arrays[0],
+                velocity=arrays[1],
+                rpy=arrays[2],
+                angular_velocity_body=arrays[3],
+                rotation=rot,
+            )
+        return fv
+
+    def state(self) -> WorldState:
+        """The full :class:`WorldState` (read-only arrays, as PhysicsWorld.state)."""
+        fv = self.flight_state()
+        quat, rpm = self._quat.copy(), self._rpm.copy()
+        quat.flags.writeable = rpm.flags.writeable = False
+        return WorldState(
+            position=fv.position,
+            quaternion=quat,
+            rotation=fv.rotation,
+            rpy=fv.rpy,
+            velocity=fv.velocity,
+            angular_velocity_body=fv.angular_velocity_body,
+            rpm=rpm,
+        )
+
+    # ------------------------------------------------------------------ stepping
+    def step(
+        self,
+        rpm_cmd: np.ndarray,
+        n_substeps: int,
+        *,
+        external_force: np.ndarray | None = None,
+        active: np.ndarray | None = None,
+    ) -> None:
+        """Advance ``n_substeps`` physics steps holding ``rpm_cmd`` (M, 4) (see PhysicsWorld.step:
+        the same motor lag, clipping, centre-of-mass forces and inactive rows)."""
+        m, model = self.n_drones, self.model
+        n_sub = int(n_substeps)
+        if n_sub < 1 or n_sub != n_substeps:
+            raise ValueError(f"n_substeps must be a positive integer, got {n_substeps!r}")
+        cmd = np.minimum(np.maximum(_finite(rpm_cmd, (m, 4), "rpm_cmd"), 0.0), model.max_rpm)
+        act = None
+        if active is not None:
+            act = np.broadcast_to(np.asarray(active, dtype=bool), (m,))
+            if act.all():
+                act = None
+        if act is not None:
+            cmd[~act] = 0.0
+        need_state = self.ground_effect or self.drag or self.downwash or external_force is not None
+        com_world, gain = None, None
+        rot = None
+        if need_state:
+            fv = self.flight_state()
+            rot = fv.rotation
+            rpm_first = cmd + (self._rpm - cmd) * self._lag if self.motor_lag else cmd
+            if act is not None:
+                rpm_first = np.where(act[:, None], rpm_first, 0.0)
+            f_world, gain = self._aero_terms(fv, rpm_first, act)
+            if external_force is not None:
+                f_world = f_world + _finite(external_force, (m, 3), "external_force")
+            if act is not None:
+                f_world = np.where(act[:, None], f_world, 0.0)
+            if np.any(f_world):
+                # world.py: the body-frame quarter per rotor from the attitude at the step start
+                com_world = f_world
+        # the body-frame centre-of-mass force, fixed over the substeps like world.py's calls
+        com_body = None
+        if com_world is not None:
+            com_body = np.matmul(com_world[:, None, :], rot).reshape(m, 3)
+        for _ in range(n_sub):
+            if self.motor_lag:
+                self._rpm = cmd + (self._rpm - cmd) * self._lag
+            else:
+                self._rpm = cmd.copy()
+            self._integrate(self._rpm, gain, com_body)
+            self.step_count += 1
+        self._view = None
+
+    def _integrate(
+        self, rpm: np.ndarray, gain: np.ndarray | None, com_body: np.ndarray | None
+    ) -> None:
+        """One explicit physics step of every row (see the module docstring)."""
+        w2 = rpm * rpm
+        thrust = w2 * self._kf[:, None]  # (M, 4)
+        if gain is not None:
+            thrust = thrust * (1.0 + gain)
+        f_body = np.zeros((self.n_drones, 3))
+        f_body[:, 2] = thrust.sum(axis=1)
+        if com_body is not None:
+            f_body += com_body
+        tau = np.empty((self.n_drones, 3))
+        tau[:, 0:2] = thrust @ self._arm
+        tau[:, 2] = w2 @ self._km_spin
+        q = self._quat
+        rot = quat_to_rotation(q)
+        acc = np.matmul(rot, f_body[:, :, None]).reshape(-1, 3) * self._inv_mass[:, None]
+        acc += self._g
+        wb = self._wb
+        iw = self._inertia * wb
+        gyro = np.empty_like(wb)  # w x I w
+        gyro[:, 0] = wb[:, 1] * iw[:, 2] - wb[:, 2] * iw[:, 1]
+        gyro[:, 1] = wb[:, 2] * iw[:, 0] - wb[:, 0] * iw[:, 2]
+        gyro[:, 2] = wb[:, 0] * iw[:, 1] - wb[:, 1] * iw[:, 0]
+        dt = self.dt
+        self._vel = self._vel + acc * dt
+        self._wb = wb = wb + (tau - gyro) * self._inv_inertia * dt
+        self._pos = self._pos + self._vel * dt
+        self._quat = _rotate_quat(q, wb * dt)
+        self._ground()
+
+    def _ground(self) -> None:
+        """Rest drones whose cylinder reaches below the plane on it (inelastic contact)."""
+        q = self._quat
+        cz = 1.0 - 2.0 * (q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1])  # R22: body z . world z
+        lowest = self._lowest(cz)
+        under = lowest < 0.0
+        if under.any():
+            self._pos[under, 2] -= lowest[under]
+            self._vel[under] = 0.0
+            self._wb[under] = 0.0
+
+    def _lowest(self, cz: np.ndarray) -> np.ndarray:
+        """Height of each cylinder's lowest point (M,) from the body z tilt cosine."""
+        sz = np.sqrt(np.maximum(1.0 - cz * cz, 0.0))
+        return self._pos[:, 2] - self._half_h * np.abs(cz) - self._r * sz
+
+    def _aero_terms(
+        self, fv: FlightView, rpm: np.ndarray, act: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Drag + downwash (M, 3, world) and the ground-effect gain (M, 4): world.py's, held
+        for ``aero_every`` physics steps, downwash within each team."""
+        cached = self._aero
+        if cached is not None and self.step_count - cached[0] < self.aero_every:
+            return cached[1], cached[2]
+        model, m = self.model, self.n_drones
+        rot = fv.rotation
+        f_world = np.zeros((m, 3))
+        if self.drag:
+            f_world += aero.drag_force(rpm, fv.velocity, rot, model)
+        if self.downwash:
+            b, n = self.n_teams, self.team_size
+            f_world += team_downwash(
+                fv.position.reshape(b, n, 3), model, None if act is None else act
+            ).reshape(m, 3)
+        gain = None
+        if self.ground_effect:
+            rxy = model.rotor_positions
+            heights = (
+                fv.position[:, 2:3] + rot[:, 2, 0:1] * rxy[:, 0] + (rot[:, 2, 1:2] * rxy[:, 1])
+            )
+            gain = aero.ground_effect_thrust(np.ones((m, 4)), heights, model)
+            gain = gain * (rot[:, 2, 2] > 0.0)[:, None]
+        self._aero = (self.step_count, f_world, gain)
+        return f_world, gain
+
+    # ------------------------------------------------------------------ contacts
+    def contacts(self) -> tuple[np.ndarray, list[tuple[int, int]]]:
+        """Ground contacts (M,) bool and the sorted global pairs ``(i, j)``, ``i < j``, of
+        drones of the same team in contact (see the module docstring)."""
+        q = self._quat
+        cz = 1.0 - 2.0 * (q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1])
+        ground = self._lowest(cz) <= CONTACT_MARGIN
+        b, n = self.n_teams, self.team_size
+        if n < 2:
+            return ground, []
+        pos = self._pos.reshape(b, n, 3)
+        d = pos[:, None, :, :] - pos[:, :, None, :]  # (B, N, N, 3)
+        dxy2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
+        reach = 2.0 * self._r + CONTACT_MARGIN
+        touch = (dxy2 < reach * reach) & (np.abs(d[..., 2]) < 2.0 * self._half_h + CONTACT_MARGIN)
+        touch &= np.triu(np.ones((n, n), dtype=bool), 1)[None]
+        if not touch.any():
+            return ground, []
+        tb, ti, tj = np.nonzero(touch)
+        base = tb * n
+        return ground, sorted(zip((base + ti).tolist(), (base + tj).tolist(), strict=True))
+
+    def ground_contacts(self) -> np.ndarray:
+        """(M,) bool: drone touching the ground plane."""
+        return self.contacts()[0]
+
+    def drone_contacts(self) -> list[tuple[int, int]]:
+        """Sorted pairs of drones (same team) in contact."""
+        return self.contacts()[1]
+
+    def park(self, indices: np.ndarray | list[int], positions: np.ndarray) -> None:
+        """Rows ``indices`` to ``positions`` (k, 3), level and at rest, motors stopped."""
+        idx = np.atleast_1d(np.asarray(indices, dtype=int))
+        if idx.size == 0:
+            return
+        if np.any((idx < 0) | (idx >= self.n_drones)):
+            raise ValueError(f"indices must be in [0, {self.n_drones}), got {idx.tolist()}")
+        self._pos[idx] = _finite(positions, (idx.size, 3), "positions")
+        self._quat[idx] = (0.0, 0.0, 0.0, 1.0)
+        self._vel[idx] = 0.0
+        self._wb[idx] = 0.0
+        self._rpm[idx] = 0.0
+        self._aero = None
+        self._view = None
+
+    def render(self, *args: object, **kwargs: object) -> np.ndarray:
+        """Not available: the batched backend has no renderer (use physics='pybullet')."""
+        raise RuntimeError("the batched physics backend cannot render; use physics='pybullet'")
+
+    def show_in_gui(self, *args: object, **kwargs: object) -> None:
+        """Not available (see :meth:`render`)."""
+        self.render()
+
+    def close(self) -> None:
+        """Nothing to free (idempotent, for the env's close)."""
+
+    def __repr__(self) -> str:
+        return (
+            f"BatchedWorld(n_teams={self.n_teams}, team_size={self.team_size}, "
+            f"model={self.model.name!r}, physics_hz={self.physics_hz})"
+        )
+
+
+def _rotate_quat(q: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """``q ⊗ exp(phi / 2)`` (xyzw), ``phi`` (M, 3) a body-frame rotation vector, renormalised."""
+    angle = np.sqrt((phi * phi).sum(axis=1))
+    half = 0.5 * angle
+    # sin(half)/angle, with its limit 1/2 at angle -> 0
+    k = np.where(angle > 1e-12, np.sin(half) / np.where(angle > 1e-12, angle, 1.0), 0.5)
+    dx, dy, dz = (phi * k[:, None]).T
+    dw = np.cos(half)
+    x, y, z, w = q.T
+    out = np.empty_like(q)
+    out[:, 0] = w * dx + x * dw + y * dz - z * dy
+    out[:, 1] = w * dy - x * dz + y * dw + z * dx
+    out[:, 2] = w * dz + x * dy - y * dx + z * dw
+    out[:, 3] = w * dw - x * dx - y * dy - z * dz
+    out /= np.sqrt((out * out).sum(axis=1))[:, None]
+    return out
+
+
+def _finite(x: object, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """A float array of ``shape`` (broadcast), finite, as a new array; ValueError otherwise."""
+    a = np.asarray(x, dtype=float)
+    try:
+        a = np.array(np.broadcast_to(a, shape))
+    except ValueError:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}") from None
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} contains non-finite values")
+    return a
