@@ -44,6 +44,11 @@ class Disturbance:
         self.value = self.sigma * rng.normal(size=(self.n, 3))
         self._first = True
 
+    def reset_rows(self, rows: np.ndarray, rng: np.random.Generator) -> None:
+        """A fresh stationary force for the drones ``rows`` (N,) bool; the others go on."""
+        self.value = self.value.copy()
+        self.value[rows] = self.sigma * rng.normal(size=(int(np.count_nonzero(rows)), 3))
+
     def force(self) -> np.ndarray:
         """This control step's force (N, 3) in the world frame; advances the process."""
         if self._rng is None:

@@ -148,6 +148,12 @@ class WindModel:
         self.local = cfg.local_std * rng.normal(size=(self.n, 3))
         self._first = True
 
+    def reset_rows(self, rows: np.ndarray, rng: np.random.Generator) -> None:
+        """Fresh per-drone gusts for the drones ``rows`` (N,) bool (the shared gust goes on)."""
+        self.local = self.local.copy()
+        k = int(np.count_nonzero(rows))
+        self.local[rows] = self.config.local_std * rng.normal(size=(k, 3))
+
     def air_velocity(self) -> np.ndarray:
         """Current air velocity at every drone (N, 3), m/s."""
         return self._mean + self.gust + self.local

@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cdeform_env.flight.control.setpoint import FirmwareState, FloatArray, Setpoint
 
@@ -76,12 +77,23 @@ class FirmwareMellinger:
         self._g_vec = np.array([0.0, 0.0, GRAVITY_MAGNITUDE])
         self.reset()
 
-    def reset(self, state: FirmwareState | None = None) -> None:
-        """``controllerMellingerReset``: integrals and the rate-derivative memory zeroed."""
+    def reset(
+        self, state: FirmwareState | None = None, rows: NDArray[np.bool_] | None = None
+    ) -> None:
+        """``controllerMellingerReset``: integrals and the rate-derivative memory zeroed (of
+        the drones ``rows`` (N,) bool only, when given: their rate memory becomes 0, the rate
+        error of a drone at rest)."""
         n = self.n
-        self.i_error = np.zeros((n, 3))
-        self.i_error_m = np.zeros((n, 3))
-        self.prev_ew: FloatArray | None = None
+        if rows is None:
+            self.i_error = np.zeros((n, 3))
+            self.i_error_m = np.zeros((n, 3))
+            self.prev_ew: FloatArray | None = None
+            return
+        self.i_error[rows] = 0.0
+        self.i_error_m[rows] = 0.0
+        if self.prev_ew is not None:
+            self.prev_ew = self.prev_ew.copy()
+            self.prev_ew[rows] = 0.0
 
     def position_tick(self, sp: Setpoint, state: FirmwareState) -> None:
         """Nothing: the whole law runs at the attitude rate."""

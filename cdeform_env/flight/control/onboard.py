@@ -20,6 +20,7 @@ hands its output to :meth:`OnboardStack.step`.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cdeform_env.flight.control.mellinger import (
     GRAVITY_MAGNITUDE,
@@ -93,30 +94,49 @@ class OnboardStack:
             return self.controllers["pid"]
         return self.controllers[self.controller_name]
 
-    def reset(self, state: FirmwareState, hover_pwm: FloatArray) -> None:
+    def reset(
+        self, state: FirmwareState, hover_pwm: FloatArray, rows: NDArray[np.bool_] | None = None
+    ) -> None:
         """Start hovering at ``state.position`` after take-off, integrators settled.
 
         ``hover_pwm`` (N,) is each drone's true hover command (its mass and thrust constant as
         the world has them): the integrators take the values a hover of a few seconds leaves
         them with (the PID's z-velocity integral, the Mellinger z integral within its range),
-        as a real flight's trajectory starts after take-off and hover.
+        as a real flight's trajectory starts after take-off and hover. ``rows`` (N,) bool
+        restarts only those drones (a vector env resetting some teams; the loop ticks go on).
         """
-        self.setpoint = Setpoint.hover(state.position)
+        hover_pwm = np.asarray(hover_pwm, dtype=float)
         pid, mel = self.controllers["pid"], self.controllers["mellinger"]
-        pid.reset(state)
-        mel.reset(state)
+        sel = slice(None) if rows is None else rows
+        if rows is None:
+            self.setpoint = Setpoint.hover(state.position)
+        else:
+            fresh, old = vars(Setpoint.hover(state.position, self.setpoint.mode)), self.setpoint
+            for name, value in fresh.items():
+                if name != "mode":  # copies: the old arrays may be the caller's action rows
+                    kept = np.array(getattr(old, name), dtype=float)
+                    kept[rows] = value[rows]
+                    fresh[name] = kept
+            self.setpoint = Setpoint(**fresh)
+        pid.reset(state, rows)
+        mel.reset(state, rows)
         # PID: 1000 * (Ki_vz * integ) + thrustBase = hover PWM
-        pid.vel.integ[:, 2] = (hover_pwm - THRUST_BASE) / (1000.0 * pid.vel.ki[2])
-        pid.thrust = np.asarray(hover_pwm, dtype=float).copy()
+        pid.vel.integ[sel, 2] = (hover_pwm[sel] - THRUST_BASE) / (1000.0 * pid.vel.ki[2])
+        pid.thrust[sel] = hover_pwm[sel]
         # Mellinger: massThrust * (m g + ki_z i_z) = hover PWM, i_z within its range
         g = mel.g
-        force = hover_pwm / g.mass_thrust
-        mel.i_error[:, 2] = np.clip(
+        force = hover_pwm[sel] / g.mass_thrust
+        mel.i_error[sel, 2] = np.clip(
             (force - g.mass * GRAVITY_MAGNITUDE) / g.ki_z, -g.i_range_z, g.i_range_z
         )
-        self.pwm = np.repeat(np.asarray(hover_pwm, dtype=float)[:, None], 4, axis=1)
-        self.rpm = thrust_to_rpm(pwm_to_thrust(self.pwm, self.model), self.model)
-        self._tick = 0
+        pwm = np.repeat(hover_pwm[:, None], 4, axis=1)
+        rpm = thrust_to_rpm(pwm_to_thrust(pwm, self.model), self.model)
+        if rows is None:
+            self.pwm, self.rpm = pwm, rpm
+            self._tick = 0
+        else:
+            self.pwm, self.rpm = self.pwm.copy(), self.rpm.copy()
+            self.pwm[rows], self.rpm[rows] = pwm[rows], rpm[rows]
 
     def command(self, setpoint: Setpoint) -> None:
         """The setpoint to fly from the next step on (as a radio packet sets it)."""

@@ -16,6 +16,7 @@ reference by roughly 1/Kp = 0.5 s (docs/reference.md §6).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cdeform_env.flight.control.pid_law import PidAxes, wrap_degrees
 from cdeform_env.flight.control.power import INT16_MAX, PWM_MAX
@@ -56,14 +57,19 @@ class FirmwarePid:
         self.thrust = np.zeros(n)  # actuatorThrust (PWM), updated at the position rate
         self.att_desired = np.zeros((n, 3))  # attitudeDesired: roll, pitch (legacy), yaw, deg
 
-    def reset(self, state: FirmwareState) -> None:
-        """``controllerPidReinitialize``: integrators zeroed, filters at the current state."""
-        self.pos.reset(_body_position(state.position, state.attitude[:, 2]))
-        self.vel.reset()
-        self.att.reset(state.attitude)
-        self.rate.reset()
-        self.att_desired = state.attitude.copy()
-        self.thrust = np.zeros(self.n)
+    def reset(self, state: FirmwareState, rows: NDArray[np.bool_] | None = None) -> None:
+        """``controllerPidReinitialize``: integrators zeroed, filters at the current state
+        (of the drones ``rows`` (N,) bool only, when given)."""
+        self.pos.reset(_body_position(state.position, state.attitude[:, 2]), mask=rows)
+        self.vel.reset(mask=rows)
+        self.att.reset(state.attitude, mask=rows)
+        self.rate.reset(mask=rows)
+        if rows is None:
+            self.att_desired = state.attitude.copy()
+            self.thrust = np.zeros(self.n)
+        else:
+            self.att_desired[rows] = state.attitude[rows]
+            self.thrust[rows] = 0.0
 
     def position_tick(self, sp: Setpoint, state: FirmwareState) -> None:
         """``positionController`` + ``velocityController``: thrust and roll/pitch setpoints."""

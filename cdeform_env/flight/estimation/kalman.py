@@ -121,6 +121,31 @@ class OnboardEstimator:
             self._P = p - k[:, :, None] * p[:, None, 0, :]
         return k
 
+    def reset_rows(
+        self,
+        rows: NDArray[np.bool_],
+        rng: np.random.Generator,
+        position: FloatArray,
+        velocity: FloatArray,
+    ) -> None:
+        """Restart the drones ``rows`` (N,) bool at ``position``, ``velocity`` (N, 3; only those
+        rows read) with fresh accelerometer biases and positioning noise drawn from ``rng``;
+        the other drones, the shared covariance and the loop ticks go on (a vector env
+        resetting some of its teams)."""
+        k = int(np.count_nonzero(rows))
+        self.position = self.position.copy()
+        self.velocity = self.velocity.copy()
+        self.position[rows] = position[rows]
+        self.velocity[rows] = velocity[rows]
+        self._history[:, rows] = position[rows]
+        self._v_prev = np.array(self._v_prev, dtype=float)
+        self._v_prev[rows] = velocity[rows]
+        cfg = self.config
+        if cfg.accel_bias:
+            self._bias = np.array(self._bias, dtype=float)
+            self._bias[rows] = cfg.accel_bias * rng.normal(size=(k, 3))
+        self.noise.reset_rows(rows, rng)
+
     def step(self, true_position: FloatArray, true_velocity: FloatArray) -> None:
         """Advance one physics step: record the truth, predict at 100 Hz, fuse measurements."""
         self._step += 1

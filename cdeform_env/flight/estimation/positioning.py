@@ -66,6 +66,14 @@ class PositioningNoise:
         self._a = float(np.exp(-1.0 / (self.rate_hz * self.gm_tau)))
         self._fresh = True
 
+    def reset_rows(self, rows: NDArray[np.bool_], rng: np.random.Generator) -> None:
+        """Fresh biases and stationary Gauss-Markov states for the drones ``rows`` (N,) bool."""
+        k = int(np.count_nonzero(rows))
+        self._bias = self._bias.copy()
+        self._gm = self._gm.copy()
+        self._bias[rows] = rng.normal(size=(k, 3)) * np.asarray(self.bias_sigma)
+        self._gm[rows] = self.gm_sigma * rng.normal(size=(k, 3))
+
     @property
     def bias(self) -> FloatArray:
         """This episode's per-drone bias (N, 3)."""

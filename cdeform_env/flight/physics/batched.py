@@ -29,7 +29,12 @@ import numpy as np
 
 from cdeform_env.flight.drone_models import DroneModel, get_drone_model
 from cdeform_env.flight.physics import aero
-from cdeform_env.flight.physics.state import FlightView, WorldState, quat_to_rotation, rotation_to_rpy
+from cdeform_env.flight.physics.state import (
+    FlightView,
+    WorldState,
+    quat_to_rotation,
+    rotation_to_rpy,
+)
 
 __all__ = ["CONTACT_MARGIN", "BatchedWorld", "team_downwash"]
 
@@ -114,6 +119,14 @@ class BatchedWorld:
         self._arm = np.stack([rp[:, 1], -rp[:, 0]], axis=1)  # (4, 2)
         self._half_h = 0.5 * mod.collision_height
         self._r = mod.collision_radius
+        # no part of a drone reaches the plane while its centre is above this height
+        self._ground_check = math.hypot(self._half_h, self._r) + CONTACT_MARGIN
+        # [thrust (4), rpm^2 (4)] @ map = [f_body (3), tau_body (3)]
+        wmap = np.zeros((8, 6))
+        wmap[0:4, 2] = 1.0
+        wmap[0:4, 3:5] = self._arm
+        wmap[4:8, 5] = self._km_spin
+        self._wrench_map = wmap
         self._g = np.array([0.0, 0.0, -mod.g])
         self._pos = np.zeros((m, 3))
         self._quat = np.tile([0.0, 0.0, 0.0, 1.0], (m, 1))
@@ -123,6 +136,7 @@ class BatchedWorld:
         self._mass_scale = np.ones(m)
         self._kf = np.full(m, mod.kf)
         self._update_inertia()
+        self._rot = np.tile(np.eye(3), (m, 1, 1))
         self._aero: tuple[int, np.ndarray, np.ndarray | None] | None = None
         self._view: FlightView | None = None
         self.step_count = 0
@@ -151,9 +165,9 @@ class BatchedWorld:
 
     def _update_inertia(self) -> None:
         mod = self.model
-        self._inv_mass = 1.0 / (mod.mass * self._mass_scale)
+        self._inv_mass_col = 1.0 / (mod.mass * self._mass_scale)[:, None]
         self._inertia = mod.inertia[None, :] * self._mass_scale[:, None]  # (M, 3)
-        self._inv_inertia = 1.0 / self._inertia
+        self._dt_inv_inertia = self.dt / self._inertia
 
     # ------------------------------------------------------------------ reset
     def reset(
@@ -198,6 +212,7 @@ class BatchedWorld:
             rpm = np.full((k, 4), self.model.hover_rpm)
         else:
             rpm = np.clip(_finite(rpm0, (k, 4), "rpm0"), 0.0, self.model.max_rpm)
+        self._copy_state()
         self._pos[rows] = pos
         self._quat[rows] = (0.0, 0.0, 0.0, 1.0)
         self._vel[rows] = 0.0
@@ -208,39 +223,39 @@ class BatchedWorld:
         self._update_inertia()
         self._aero = None
         self._view = None
+        self._rot = quat_to_rotation(self._quat)
+
+    def _copy_state(self) -> None:
+        """Fresh state arrays before an in-place edit: views handed out stay as they were."""
+        self._pos, self._vel, self._wb = self._pos.copy(), self._vel.copy(), self._wb.copy()
+        self._quat, self._rpm = self._quat.copy(), self._rpm.copy()
 
     # ------------------------------------------------------------------ state
     def flight_state(self) -> FlightView:
-        """Position, velocity, rpy, body rates and rotation of every row (read-only, cached
-        until the next step)."""
+        """Position, velocity, rpy, body rates and rotation of every row (read-only; the
+        world replaces its arrays instead of writing them, so these stay valid)."""
         fv = self._view
         if fv is None:
-            rot = quat_to_rotation(self._quat)
-            arrays = (self._pos.copy(), self._vel.copy(), rotation_to_rpy(rot), self._wb.copy())
-            for a in (*arrays, rot):
-                a.flags.writeable = False
             fv = self._view = FlightView(
-                position=arrays[0],
-                velocity=arrays[1],
-                rpy=arrays[2],
-                angular_velocity_body=arrays[3],
-                rotation=rot,
+                position=_frozen(self._pos),
+                velocity=_frozen(self._vel),
+                rpy=rotation_to_rpy(self._rot),
+                angular_velocity_body=_frozen(self._wb),
+                rotation=_frozen(self._rot),
             )
         return fv
 
     def state(self) -> WorldState:
         """The full :class:`WorldState` (read-only arrays, as PhysicsWorld.state)."""
         fv = self.flight_state()
-        quat, rpm = self._quat.copy(), self._rpm.copy()
-        quat.flags.writeable = rpm.flags.writeable = False
         return WorldState(
             position=fv.position,
-            quaternion=quat,
+            quaternion=_frozen(self._quat),
             rotation=fv.rotation,
             rpy=fv.rpy,
             velocity=fv.velocity,
             angular_velocity_body=fv.angular_velocity_body,
-            rpm=rpm,
+            rpm=_frozen(self._rpm),
         )
 
     # ------------------------------------------------------------------ stepping
@@ -258,7 +273,7 @@ class BatchedWorld:
         n_sub = int(n_substeps)
         if n_sub < 1 or n_sub != n_substeps:
             raise ValueError(f"n_substeps must be a positive integer, got {n_substeps!r}")
-        cmd = np.minimum(np.maximum(_finite(rpm_cmd, (m, 4), "rpm_cmd"), 0.0), model.max_rpm)
+        cmd = np.minimum(np.maximum(_checked(rpm_cmd, (m, 4), "rpm_cmd"), 0.0), model.max_rpm)
         act = None
         if active is not None:
             act = np.broadcast_to(np.asarray(active, dtype=bool), (m,))
@@ -267,29 +282,27 @@ class BatchedWorld:
         if act is not None:
             cmd[~act] = 0.0
         need_state = self.ground_effect or self.drag or self.downwash or external_force is not None
-        com_world, gain = None, None
-        rot = None
+        gain, com_body = None, None
         if need_state:
             fv = self.flight_state()
-            rot = fv.rotation
             rpm_first = cmd + (self._rpm - cmd) * self._lag if self.motor_lag else cmd
             if act is not None:
                 rpm_first = np.where(act[:, None], rpm_first, 0.0)
             f_world, gain = self._aero_terms(fv, rpm_first, act)
             if external_force is not None:
-                f_world = f_world + _finite(external_force, (m, 3), "external_force")
+                f_world = f_world + _checked(external_force, (m, 3), "external_force")
             if act is not None:
                 f_world = np.where(act[:, None], f_world, 0.0)
-            if np.any(f_world):
-                # world.py: the body-frame quarter per rotor from the attitude at the step start
-                com_world = f_world
-        # the body-frame centre-of-mass force, fixed over the substeps like world.py's calls
-        com_body = None
-        if com_world is not None:
-            com_body = np.matmul(com_world[:, None, :], rot).reshape(m, 3)
+            # world.py: the body-frame share from the attitude at the step start, applied in
+            # LINK_FRAME (so turning with the body) over the substeps
+            com_body = np.matmul(f_world[:, None, :], fv.rotation).reshape(m, 3)
+        lag = self._lag
         for _ in range(n_sub):
             if self.motor_lag:
-                self._rpm = cmd + (self._rpm - cmd) * self._lag
+                rpm = self._rpm - cmd
+                rpm *= lag
+                rpm += cmd
+                self._rpm = rpm
             else:
                 self._rpm = cmd.copy()
             self._integrate(self._rpm, gain, com_body)
@@ -303,38 +316,36 @@ class BatchedWorld:
         w2 = rpm * rpm
         thrust = w2 * self._kf[:, None]  # (M, 4)
         if gain is not None:
-            thrust = thrust * (1.0 + gain)
-        f_body = np.zeros((self.n_drones, 3))
-        f_body[:, 2] = thrust.sum(axis=1)
+            thrust *= 1.0 + gain
+        # body force (com share + thrust along z) and torque, as (M, 6) [f_body, tau]
+        wrench = np.matmul(np.concatenate((thrust, w2), axis=1), self._wrench_map)
         if com_body is not None:
-            f_body += com_body
-        tau = np.empty((self.n_drones, 3))
-        tau[:, 0:2] = thrust @ self._arm
-        tau[:, 2] = w2 @ self._km_spin
-        q = self._quat
-        rot = quat_to_rotation(q)
-        acc = np.matmul(rot, f_body[:, :, None]).reshape(-1, 3) * self._inv_mass[:, None]
+            wrench[:, 0:3] += com_body
+        rot = self._rot
+        acc = np.matmul(rot, wrench[:, 0:3, None]).reshape(-1, 3)
+        acc *= self._inv_mass_col
         acc += self._g
         wb = self._wb
         iw = self._inertia * wb
-        gyro = np.empty_like(wb)  # w x I w
-        gyro[:, 0] = wb[:, 1] * iw[:, 2] - wb[:, 2] * iw[:, 1]
-        gyro[:, 1] = wb[:, 2] * iw[:, 0] - wb[:, 0] * iw[:, 2]
-        gyro[:, 2] = wb[:, 0] * iw[:, 1] - wb[:, 1] * iw[:, 0]
+        # tau - w x I w, with the cross product as two products of rolled columns
+        dw = wrench[:, 3:6] - (wb[:, _R1] * iw[:, _R2] - wb[:, _R2] * iw[:, _R1])
+        dw *= self._dt_inv_inertia
         dt = self.dt
-        self._vel = self._vel + acc * dt
-        self._wb = wb = wb + (tau - gyro) * self._inv_inertia * dt
-        self._pos = self._pos + self._vel * dt
-        self._quat = _rotate_quat(q, wb * dt)
-        self._ground()
+        vel = self._vel + acc * dt
+        self._vel = vel
+        self._wb = wb = wb + dw
+        self._pos = self._pos + vel * dt
+        self._quat = q = _rotate_quat(self._quat, wb * dt)
+        self._rot = quat_to_rotation(q)
+        if self._pos[:, 2].min() < self._ground_check:
+            self._ground()
 
     def _ground(self) -> None:
         """Rest drones whose cylinder reaches below the plane on it (inelastic contact)."""
-        q = self._quat
-        cz = 1.0 - 2.0 * (q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1])  # R22: body z . world z
-        lowest = self._lowest(cz)
+        lowest = self._lowest(self._rot[:, 2, 2])
         under = lowest < 0.0
         if under.any():
+            self._copy_state()
             self._pos[under, 2] -= lowest[under]
             self._vel[under] = 0.0
             self._wb[under] = 0.0
@@ -377,9 +388,7 @@ class BatchedWorld:
     def contacts(self) -> tuple[np.ndarray, list[tuple[int, int]]]:
         """Ground contacts (M,) bool and the sorted global pairs ``(i, j)``, ``i < j``, of
         drones of the same team in contact (see the module docstring)."""
-        q = self._quat
-        cz = 1.0 - 2.0 * (q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1])
-        ground = self._lowest(cz) <= CONTACT_MARGIN
+        ground = self._lowest(self._rot[:, 2, 2]) <= CONTACT_MARGIN
         b, n = self.n_teams, self.team_size
         if n < 2:
             return ground, []
@@ -410,6 +419,7 @@ class BatchedWorld:
             return
         if np.any((idx < 0) | (idx >= self.n_drones)):
             raise ValueError(f"indices must be in [0, {self.n_drones}), got {idx.tolist()}")
+        self._copy_state()
         self._pos[idx] = _finite(positions, (idx.size, 3), "positions")
         self._quat[idx] = (0.0, 0.0, 0.0, 1.0)
         self._vel[idx] = 0.0
@@ -417,6 +427,7 @@ class BatchedWorld:
         self._rpm[idx] = 0.0
         self._aero = None
         self._view = None
+        self._rot = quat_to_rotation(self._quat)
 
     def render(self, *args: object, **kwargs: object) -> np.ndarray:
         """Not available: the batched backend has no renderer (use physics='pybullet')."""
@@ -436,22 +447,55 @@ class BatchedWorld:
         )
 
 
+#: column rolls for a row-wise cross product: (a x b) = a[R1] b[R2] - a[R2] b[R1]
+_R1, _R2 = [1, 2, 0], [2, 0, 1]
+
+
+def _hamilton_map() -> np.ndarray:
+    """(16, 4): vec(q d^T) @ H = q ⊗ d for xyzw quaternions (the product is bilinear)."""
+    h = np.zeros((4, 4, 4))
+    x, y, z, w = range(4)
+    for a, b, k, c in (
+        (w, x, x, 1), (x, w, x, 1), (y, z, x, 1), (z, y, x, -1),
+        (w, y, y, 1), (x, z, y, -1), (y, w, y, 1), (z, x, y, 1),
+        (w, z, z, 1), (x, y, z, 1), (y, x, z, -1), (z, w, z, 1),
+        (w, w, w, 1), (x, x, w, -1), (y, y, w, -1), (z, z, w, -1),
+    ):  # fmt: skip
+        h[a, b, k] = c
+    return h.reshape(16, 4)
+
+
+_HAMILTON = _hamilton_map()
+
+
 def _rotate_quat(q: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """``q ⊗ exp(phi / 2)`` (xyzw), ``phi`` (M, 3) a body-frame rotation vector, renormalised."""
-    angle = np.sqrt((phi * phi).sum(axis=1))
-    half = 0.5 * angle
-    # sin(half)/angle, with its limit 1/2 at angle -> 0
-    k = np.where(angle > 1e-12, np.sin(half) / np.where(angle > 1e-12, angle, 1.0), 0.5)
-    dx, dy, dz = (phi * k[:, None]).T
-    dw = np.cos(half)
-    x, y, z, w = q.T
-    out = np.empty_like(q)
-    out[:, 0] = w * dx + x * dw + y * dz - z * dy
-    out[:, 1] = w * dy - x * dz + y * dw + z * dx
-    out[:, 2] = w * dz + x * dy - y * dx + z * dw
-    out[:, 3] = w * dw - x * dx - y * dy - z * dz
-    out /= np.sqrt((out * out).sum(axis=1))[:, None]
+    """``q ⊗ exp(phi / 2)`` (xyzw), ``phi`` (M, 3) a body-frame rotation vector, renormalised
+    (Bullet's exponential-map update of the base orientation)."""
+    m = len(q)
+    angle = np.sqrt(np.einsum("ij,ij->i", phi, phi))
+    d = np.empty((m, 4))
+    # sin(angle / 2) / angle = sinc(angle / 2 pi) / 2, finite at 0
+    np.multiply(phi, (0.5 * np.sinc(angle * (0.5 / np.pi)))[:, None], out=d[:, 0:3])
+    np.cos(0.5 * angle, out=d[:, 3])
+    out = np.matmul((q[:, :, None] * d[:, None, :]).reshape(m, 16), _HAMILTON)
+    out /= np.sqrt(np.einsum("ij,ij->i", out, out))[:, None]
     return out
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (the world never writes arrays it has handed out)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+def _checked(x: object, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """A float array of exactly ``shape`` (no copy when it already is one), finite; else
+    :func:`_finite`'s broadcast and errors."""
+    a = np.asarray(x, dtype=float)
+    if a.shape != shape or not math.isfinite(a.sum()):
+        return _finite(a, shape, name)
+    return a
 
 
 def _finite(x: object, shape: tuple[int, ...], name: str) -> np.ndarray:
