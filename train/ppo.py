@@ -2,6 +2,7 @@
 
     python -m train.ppo --timesteps 2000000 --seed 0 --out runs/ppo
     python -m train.ppo --timesteps 20000 --n-copies 2 --out /tmp/ppo-smoke   # a smoke run
+    python -m train.ppo --backend batched --n-copies 64 --out runs/ppo-batched  # batched physics
 
 Each copy of RandomDeformationEnv (train/randomized.py) is one SuperSuit Markov vector env whose
 sub-envs are its drones (a crash ends the team episode); copies with different team sizes are
@@ -14,6 +15,9 @@ rule (cdeform_env.leaderboard.ranking) that applies to one controller: fewest fa
 scenarios (a collision or crash, or more than 5 % of samples outside delta), then the lowest
 geometric mean of the rms tracking errors (the leaderboard's geometric-mean ratio to the best,
 whose denominator is the same for every candidate flown on the same scenarios).
+
+``--backend batched`` trains on the batched physics backend instead (train/batched_vec.py: all
+teams in one numpy pass, no SuperSuit); evaluation flies on PyBullet either way.
 """
 
 from __future__ import annotations
@@ -164,6 +168,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="comma-separated fixed scenarios instead of random deformations",
     )
     p.add_argument("--max-duration", type=float, default=20.0, help="longest random T (s)")
+    p.add_argument(
+        "--backend",
+        choices=("pybullet", "batched"),
+        default="pybullet",
+        help="training physics: PyBullet env copies via SuperSuit, or the batched vector env "
+        "(random deformations only)",
+    )
     p.add_argument("--eval-every", type=int, default=200_000)
     p.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per sub-env")
     p.add_argument(
@@ -212,7 +223,16 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     scenarios = args.scenarios.split(",") if args.scenarios else None
-    venv = build_vec_env(args.n_copies, args.team_sizes, args.seed, scenarios, args.max_duration)
+    if args.backend == "batched":
+        if scenarios:
+            raise SystemExit("--backend batched trains on random deformations: drop --scenarios")
+        from train.batched_vec import build_batched_vec_env
+
+        venv = build_batched_vec_env(args.n_copies, args.team_sizes, args.seed, args.max_duration)
+    else:
+        venv = build_vec_env(
+            args.n_copies, args.team_sizes, args.seed, scenarios, args.max_duration
+        )
     venv = VecMonitor(venv)
     gamma = 0.98
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=gamma)
@@ -242,6 +262,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         "git_revision": git_revision(),
         "team_sizes": args.team_sizes,
         "n_copies": args.n_copies,
+        "backend": args.backend,
         "scenarios": scenarios or "random deformations",
         "sb3": __import__("stable_baselines3").__version__,
     }

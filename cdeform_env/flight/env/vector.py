@@ -53,7 +53,7 @@ from cdeform_env.flight.physics.batched import BatchedWorld
 from cdeform_env.flight.wind import WindModel
 from cdeform_env.planner.scenario import Scenario, load_scenario
 
-__all__ = ["BatchedVectorEnv", "team_knn"]
+__all__ = ["BatchedVectorEnv", "team_knn", "team_nearest"]
 
 ScenarioFn = Callable[[np.random.Generator], Scenario]
 
@@ -92,12 +92,25 @@ def team_knn(pos: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     if kk <= 0:
         return np.zeros((b * n, 0), dtype=int), np.zeros((b * n, 0))
     diff = pos[:, None, :, :] - pos[:, :, None, :]
-    d2 = (diff * diff).sum(axis=3)  # [b, i, j]
+    diff *= diff
+    d2 = diff[..., 0] + diff[..., 1] + diff[..., 2]  # [b, i, j]
     d2[:, np.arange(n), np.arange(n)] = np.inf
     idx = np.argsort(d2, axis=2, kind="stable")[:, :, :kk]
     dist = np.take_along_axis(d2, idx, axis=2)
     glob = idx + (np.arange(b) * n)[:, None, None]
     return glob.reshape(b * n, kk), dist.reshape(b * n, kk)
+
+
+def team_nearest(pos: np.ndarray) -> np.ndarray:
+    """Distance (B*N,) from each drone to the nearest other drone of its team (inf alone)."""
+    b, n, _ = pos.shape
+    if n < 2:
+        return np.full(b * n, np.inf)
+    diff = pos[:, None, :, :] - pos[:, :, None, :]
+    diff *= diff
+    d2 = diff[..., 0] + diff[..., 1] + diff[..., 2]
+    d2[:, np.arange(n), np.arange(n)] = np.inf
+    return np.sqrt(d2.min(axis=2)).reshape(b * n)
 
 
 class BatchedVectorEnv(VectorEnv):
@@ -432,10 +445,8 @@ class BatchedVectorEnv(VectorEnv):
         self._ref_pos = ref_p
         err = pos - ref_p
         self._track_err = np.sqrt((err * err).sum(axis=1))
-        k = max(self.options.neighbors, 1)
-        idx, d2 = team_knn(pos.reshape(b, n, 3), k)
-        self._nearest = np.sqrt(d2[:, 0]) if d2.shape[1] else np.full(b * n, np.inf)
-        near = (idx, d2) if est is None else team_knn(est_pos.reshape(b, n, 3), k)
+        self._nearest = team_nearest(pos.reshape(b, n, 3))
+        near = team_knn(est_pos.reshape(b, n, 3), self.options.neighbors)
         obs = self._obs.build(
             ref_p,
             ref_v,

@@ -321,8 +321,7 @@ class BatchedWorld:
         wrench = np.matmul(np.concatenate((thrust, w2), axis=1), self._wrench_map)
         if com_body is not None:
             wrench[:, 0:3] += com_body
-        rot = self._rot
-        acc = np.matmul(rot, wrench[:, 0:3, None]).reshape(-1, 3)
+        acc = np.einsum("mij,mj->mi", self._rot, wrench[:, 0:3])
         acc *= self._inv_mass_col
         acc += self._g
         wb = self._wb
