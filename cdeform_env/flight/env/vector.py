@@ -1,5 +1,9 @@
 """A native vector env of many teams on the batched backend: one slot per agent, no SuperSuit.
 
+~480 lines: the gymnasium VectorEnv API, per-team episodes and partial resets, and the array
+versions of the ParallelEnv's per-step work (references per team, neighbours within teams,
+events, observations, rewards) that a per-agent dict API cannot share.
+
 :class:`BatchedVectorEnv` flies ``n_teams`` teams of one scenario (or a fresh scenario per team
 episode from ``scenario_fn``) as one :class:`~cdeform_env.flight.physics.batched.BatchedWorld`
 with one onboard stack, estimator, wind and disturbance over all ``M = n_teams x N`` drones,

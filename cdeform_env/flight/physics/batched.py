@@ -1,5 +1,9 @@
 """The batched physics backend: every drone of every team in one numpy pass (no PyBullet).
 
+~500 lines: PhysicsWorld's whole API (reset, step, state reads, aerodynamics, contacts, parking)
+over teams, plus the integrator and its quaternion algebra, kept in one module so a physics
+step is a fixed, small number of numpy calls.
+
 :class:`BatchedWorld` holds ``n_teams x n_drones`` Crazyflies as arrays with one leading axis
 of ``M = n_teams * n_drones`` rows (team ``b`` owns rows ``b*N .. b*N + N - 1``) and integrates
 the same rigid-body dynamics :class:`~cdeform_env.flight.physics.world.PhysicsWorld` asks of
