@@ -39,6 +39,7 @@ ENV_FLAGS = {
     "neighbors": int,
     "randomize": float,
     "disturbance": float,
+    "physics": str,
 }
 ENV_SWITCHES = ("ground_effect", "drag", "downwash", "motor_lag")
 #: option -> (name of its choices in the options module or None, what it sets)
@@ -55,6 +56,7 @@ _ENV_HELP = {
     "neighbors": (None, "k nearest neighbours in each observation"),
     "randomize": (None, "per-episode spread of mass and thrust (0.1 = +-10 %%) (profile)"),
     "disturbance": (None, "std (N) of the calibrated unmodelled force per drone (profile)"),
+    "physics": ("PHYSICS_BACKENDS", "physics backend (batched: numpy, no rendering)"),
     "ground_effect": (None, "ground effect on/off (profile)"),
     "drag": (None, "rotor drag on/off (profile)"),
     "downwash": (None, "downwash between drones on/off (profile)"),
