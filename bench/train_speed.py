@@ -16,10 +16,13 @@ mocap, motor lag, drag, ground effect, downwash, unit spread, disturbance) flies
 
 Goals (issue 13): >= 10x at 16 copies x 8 drones, >= 30x at 1,024 agents (128 x 8). Each figure is
 the best of ``--repeats`` runs, the two backends interleaved so both see the machine's load
-alike. Training: ``train.ppo`` with ``--backend pybullet`` and ``--backend batched`` on the same
-budget and settings; the wall time and the scorecard each reaches are reported (the scorecard
-is the trainer's own evaluation, on PyBullet for both). Writes a table to stdout and JSON to
-bench/results/train_speed.json.
+alike; agent-steps per CPU second of the process are reported beside the wall-clock figures
+(on a machine shared with other work they move less). Training: ``train.ppo`` with ``--backend
+pybullet`` (4 copies of 8, rollouts of 256) and ``--backend batched`` (32 teams of 8, rollouts
+of 32: the same 8,192 samples per PPO update) on the same agent-step budget; the wall time and
+the scorecard each reaches are reported (the trainer's own evaluation, flown on PyBullet for
+both), and the batched-trained policy is flown on both backends. Writes a table to stdout and
+JSON to bench/results/train_speed.json.
 """
 
 from __future__ import annotations
@@ -60,20 +63,22 @@ class PybulletCopies:
         self.ctrls = [agents.make(FOLLOWER, env) for env in self.envs]
         self.agents = copies * TEAM
 
-    def run(self, steps: int) -> float:
-        """Agent-steps/s of ``steps`` control steps of every copy (from a fresh reset)."""
+    def run(self, steps: int) -> tuple[float, float]:
+        """Agent-steps per wall and per CPU second of ``steps`` control steps of every copy
+        (from a fresh reset)."""
         obs = []
         for i, (env, ctrl) in enumerate(zip(self.envs, self.ctrls, strict=True)):
             o, _ = env.reset(seed=i)
             ctrl.reset(seed=i)
             obs.append(o)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             for i, (env, ctrl) in enumerate(zip(self.envs, self.ctrls, strict=True)):
                 obs[i], *_ = env.step(ctrl.act(obs[i]))
-        rate = self.agents * steps / (time.perf_counter() - t0)
+        done = self.agents * steps
+        rates = (done / (time.perf_counter() - t0), done / (time.process_time() - c0))
         assert all(len(env.agents) == TEAM for env in self.envs), "a drone ended: invalid"
-        return rate
+        return rates
 
     def close(self) -> None:
         for env in self.envs:
@@ -89,78 +94,117 @@ class BatchedTeams:
         self.idx = np.arange(self.venv.num_envs)
         self.agents = self.venv.num_envs
 
-    def run(self, steps: int) -> float:
-        """Agent-steps/s of ``steps`` control steps of every team (from a fresh reset)."""
+    def run(self, steps: int) -> tuple[float, float]:
+        """Agent-steps per wall and per CPU second of ``steps`` control steps of every team
+        (from a fresh reset)."""
         obs, _ = self.venv.reset(seed=0)
         self.ctrl.reset(seed=0)
         high = self.ctrl.high
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             act = np.clip(self.ctrl.compute(obs.astype(np.float64), self.idx), -high, high)
             obs, _, term, trunc, _ = self.venv.step(act)
-        rate = self.agents * steps / (time.perf_counter() - t0)
+        done = self.agents * steps
+        rates = (done / (time.perf_counter() - t0), done / (time.process_time() - c0))
         assert not term.any() and not trunc.any(), "a team ended: invalid"
-        return rate
+        return rates
 
     def close(self) -> None:
         self.venv.close()
 
 
 def throughput(copies: int, steps: int, repeats: int) -> dict[str, Any]:
-    """Best-of-``repeats`` agent-steps/s of both backends at ``copies`` teams (interleaved)."""
+    """Best-of-``repeats`` agent-steps/s (wall and CPU time) of both backends at ``copies``
+    teams, the runs interleaved."""
     pyb, bat = PybulletCopies(copies), BatchedTeams(copies)
-    best = {"pybullet": 0.0, "batched": 0.0}
+    best = {k: [0.0, 0.0] for k in ("pybullet", "batched")}
     try:
         for _ in range(repeats):
-            best["pybullet"] = max(best["pybullet"], pyb.run(max(2, steps // 4)))
-            best["batched"] = max(best["batched"], bat.run(steps))
+            for name, runner, n in (("pybullet", pyb, max(4, steps // 5)), ("batched", bat, steps)):
+                rates = runner.run(n)
+                best[name] = [max(a, b) for a, b in zip(best[name], rates, strict=True)]
     finally:
         pyb.close()
         bat.close()
     return {
         "copies": copies,
         "agents": copies * TEAM,
-        "pybullet_agent_steps_per_s": best["pybullet"],
-        "batched_agent_steps_per_s": best["batched"],
-        "ratio": best["batched"] / best["pybullet"],
+        "pybullet_agent_steps_per_s": best["pybullet"][0],
+        "batched_agent_steps_per_s": best["batched"][0],
+        "ratio": best["batched"][0] / best["pybullet"][0],
+        "pybullet_agent_steps_per_cpu_s": best["pybullet"][1],
+        "batched_agent_steps_per_cpu_s": best["batched"][1],
+        "cpu_ratio": best["batched"][1] / best["pybullet"][1],
     }
+
+
+#: backend -> (teams of 8, rollout steps per slot): the same 8,192 samples per PPO update
+TRAIN_LAYOUT = {"pybullet": (4, 256), "batched": (32, 32)}
 
 
 def train_run(backend: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """``python -m train.ppo --backend BACKEND`` with the benchmark's budget; its summary."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "train.ppo",
-        "--backend",
-        backend,
-        "--timesteps",
-        str(args.train_steps),
-        "--eval-every",
-        str(args.train_steps),
-        "--n-copies",
-        str(args.train_copies),
-        "--team-sizes",
-        "8",
-        "--seed",
-        "0",
-        "--no-progress",
-        "--out",
-        str(out),
-    ]
+    copies, n_steps = TRAIN_LAYOUT[backend]
+    cmd = [sys.executable, "-m", "train.ppo", "--backend", backend]
+    cmd += ["--timesteps", str(args.train_steps), "--eval-every", str(args.train_steps // 2)]
+    cmd += ["--n-copies", str(copies), "--n-steps", str(n_steps), "--batch-size", "2048"]
+    cmd += ["--team-sizes", "8", "--seed", "0", "--no-progress", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, cwd=ROOT, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     summary = json.loads((out / "summary.json").read_text())
+    history = json.loads((out / "history.json").read_text())
     return {
         "backend": backend,
-        "command": " ".join(cmd[1:]),
+        "command": "python " + " ".join(cmd[1:-1]) + " OUT",
         "process_wall_s": wall,
         "train_wall_s": summary["wall_time_s"],
         "timesteps": summary["timesteps"],
         "best": summary["best"],
+        "evals": [
+            {
+                "timesteps": h["timesteps"],
+                "wall_time_s": h["wall_time_s"],
+                "failed_entries": h["eval"]["failed_entries"],
+                "geomean_rms_tracking_error": h["eval"]["geomean_rms_tracking_error"],
+            }
+            for h in history
+        ],
+        "policy": str(out / "best.npz"),
     }
+
+
+def transfer(policy: str) -> dict[str, Any]:
+    """The trainer's evaluation scorecard of ``policy`` flown on PyBullet and on the batched
+    backend (issue 13: a batched-trained policy flies on PyBullet within 20 %)."""
+    from cdeform_env.flight.scorecard import scorecard
+    from cdeform_env.leaderboard.ranking import summarize
+    from cdeform_env.planner.scenario import load_scenario
+    from cdeform_env.runs import fly_scenario
+    from train.ppo import EVAL_SCENARIOS
+
+    out: dict[str, Any] = {}
+    for physics in ("pybullet", "batched"):
+        cards = {}
+        for name, (spec, overrides, env_opts) in EVAL_SCENARIOS.items():
+            rec = fly_scenario(
+                load_scenario(spec, **overrides),
+                "ppo",
+                seed=0,
+                env_options={**env_opts, "physics": physics},
+                controller_kwargs={"policy_path": policy},
+            )
+            cards[name] = scorecard(rec)
+        summary = summarize(cards)
+        out[physics] = {
+            "rms_tracking_error": {k: c["rms_tracking_error"] for k, c in cards.items()},
+            "failed_entries": summary["failed_entries"],
+            "geomean_rms_tracking_error": summary["geomean_rms_tracking_error"],
+        }
+    gm = {k: out[k]["geomean_rms_tracking_error"] for k in ("pybullet", "batched")}
+    out["pybullet_over_batched"] = gm["pybullet"] / gm["batched"]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -170,8 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-train", action="store_true", help="throughput only")
     ap.add_argument("--steps", type=int, default=100, help="timed control steps (batched)")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--train-steps", type=int, default=100_000, help="agent-steps per training")
-    ap.add_argument("--train-copies", type=int, default=4, help="teams of 8 while training")
+    ap.add_argument("--train-steps", type=int, default=200_000, help="agent-steps per training")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "train_speed.json"))
     args = ap.parse_args(argv)
     if args.quick:
@@ -182,42 +225,56 @@ def main(argv: list[str] | None = None) -> int:
     load0 = os.getloadavg()
     rows = [throughput(c, args.steps, args.repeats) for c in (16, 128)]
     training: list[dict[str, Any]] = []
+    flown: dict[str, Any] = {}
     if not args.no_train:
         with tempfile.TemporaryDirectory(prefix="cdeform-train-speed-") as tmp:
             for backend in ("pybullet", "batched"):
                 training.append(train_run(backend, args, Path(tmp) / backend))
+            flown = transfer(training[-1]["policy"])
     load1 = os.getloadavg()
-    console = Console()
+    console = Console(width=150)
     table = Table(
         title=f"agent-steps/s, {FOLLOWER} follower on {SCENARIO} teams (crazyflie profile)"
     )
-    for col in ("teams x drones", "agents", "PyBullet", "batched", "ratio", "goal"):
+    cols = ("teams x drones", "PyBullet", "batched", "ratio", "per CPU s: PyBullet", "batched")
+    for col in (*cols, "ratio", "goal"):
         table.add_column(col, justify="right")
     for r, goal in zip(rows, (GOALS["ratio_16x8"], GOALS["ratio_1024"]), strict=True):
         table.add_row(
             f"{r['copies']} x {TEAM}",
-            str(r["agents"]),
             f"{r['pybullet_agent_steps_per_s']:,.0f}",
             f"{r['batched_agent_steps_per_s']:,.0f}",
             f"{r['ratio']:.1f}x",
-            f">= {goal:.0f}x " + ("met" if r["ratio"] >= goal else "NOT met"),
+            f"{r['pybullet_agent_steps_per_cpu_s']:,.0f}",
+            f"{r['batched_agent_steps_per_cpu_s']:,.0f}",
+            f"{r['cpu_ratio']:.1f}x",
+            f">= {goal:.0f}x: wall "
+            + ("met" if r["ratio"] >= goal else "NOT met")
+            + ", CPU "
+            + ("met" if r["cpu_ratio"] >= goal else "NOT met"),
         )
     console.print(table)
     if training:
-        tt = Table(
-            title=f"training {args.train_steps:,} agent-steps ({args.train_copies} teams of 8)"
-        )
-        for col in ("backend", "wall s", "failed eval entries", "geo-mean rms (cm)"):
+        tt = Table(title=f"training {args.train_steps:,} agent-steps (8,192 samples per update)")
+        for col in ("backend", "teams x rollout", "wall s", "failed eval entries", "geo-mean rms"):
             tt.add_column(col, justify="right")
         for t in training:
             gm = t["best"].get("geomean_rms_tracking_error")
+            copies, n_steps = TRAIN_LAYOUT[t["backend"]]
             tt.add_row(
                 t["backend"],
+                f"{copies} x 8, {n_steps}",
                 f"{t['train_wall_s']:.0f}",
                 str(t["best"].get("failed_entries")),
-                "n/a" if gm is None else f"{100 * gm:.2f}",
+                "n/a" if gm is None else f"{100 * gm:.2f} cm",
             )
         console.print(tt)
+        console.print(
+            "batched-trained policy on the evaluation scenarios: geo-mean rms "
+            f"{100 * flown['pybullet']['geomean_rms_tracking_error']:.2f} cm on PyBullet, "
+            f"{100 * flown['batched']['geomean_rms_tracking_error']:.2f} cm on the batched "
+            f"backend (ratio {flown['pybullet_over_batched']:.3f}; goal within 20 %)"
+        )
     console.print(f"load average (1, 5, 15 min): before {load0}, after {load1}")
     result = {
         "benchmark": "train_speed",
@@ -240,6 +297,7 @@ def main(argv: list[str] | None = None) -> int:
         "goals": GOALS,
         "throughput": rows,
         "training": training,
+        "transfer": flown,
     }
     if not args.quick:
         out = Path(args.out)

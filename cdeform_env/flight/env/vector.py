@@ -422,7 +422,16 @@ class BatchedVectorEnv(VectorEnv):
 
     def _reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(M, 3) reference position, velocity, acceleration and (M,) tau at each team's step."""
-        n = self.team_size
+        n, b = self.team_size, self.n_teams
+        steps = self._steps
+        if self.scenario_fn is None and (steps == steps[0]).all():  # one plan, one time
+            pos, vel, acc, tau = self._caches[0].at(int(steps[0]))
+            return (
+                np.tile(pos, (b, 1)),
+                np.tile(vel, (b, 1)),
+                np.tile(acc, (b, 1)),
+                np.full(b * n, tau),
+            )
         parts: dict[tuple[int, int], tuple] = {}
         rows = []
         for t in range(self.n_teams):

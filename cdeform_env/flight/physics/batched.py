@@ -37,7 +37,6 @@ from cdeform_env.flight.physics.state import (
     FlightView,
     WorldState,
     quat_to_rotation,
-    rotation_to_rpy,
 )
 
 __all__ = ["CONTACT_MARGIN", "BatchedWorld", "team_downwash"]
@@ -243,7 +242,7 @@ class BatchedWorld:
             fv = self._view = FlightView(
                 position=_frozen(self._pos),
                 velocity=_frozen(self._vel),
-                rpy=rotation_to_rpy(self._rot),
+                rpy=_rpy(self._rot),
                 angular_velocity_body=_frozen(self._wb),
                 rotation=_frozen(self._rot),
             )
@@ -299,7 +298,7 @@ class BatchedWorld:
                 f_world = np.where(act[:, None], f_world, 0.0)
             # world.py: the body-frame share from the attitude at the step start, applied in
             # LINK_FRAME (so turning with the body) over the substeps
-            com_body = np.matmul(f_world[:, None, :], fv.rotation).reshape(m, 3)
+            com_body = np.einsum("mi,mij->mj", f_world, fv.rotation)
         lag = self._lag
         for _ in range(n_sub):
             if self.motor_lag:
@@ -475,14 +474,37 @@ def _rotate_quat(q: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """``q ⊗ exp(phi / 2)`` (xyzw), ``phi`` (M, 3) a body-frame rotation vector, renormalised
     (Bullet's exponential-map update of the base orientation)."""
     m = len(q)
-    angle = np.sqrt(np.einsum("ij,ij->i", phi, phi))
+    a2 = np.einsum("ij,ij->i", phi, phi)
     d = np.empty((m, 4))
-    # sin(angle / 2) / angle = sinc(angle / 2 pi) / 2, finite at 0
-    np.multiply(phi, (0.5 * np.sinc(angle * (0.5 / np.pi)))[:, None], out=d[:, 0:3])
-    np.cos(0.5 * angle, out=d[:, 3])
+    if a2.max() < 1e-2:  # |phi| < 0.1 rad: Taylor series, exact to rounding (next term < 1e-16)
+        k = a2 * (1.0 / 3840.0 - a2 * (1.0 / 645120.0))
+        k -= 1.0 / 48.0
+        k *= a2
+        k += 0.5
+        c = a2 * (1.0 / 384.0 - a2 * (1.0 / 46080.0))
+        c -= 0.125
+        c *= a2
+        c += 1.0
+        d[:, 3] = c
+    else:  # sin(angle / 2) / angle = sinc(angle / 2 pi) / 2, finite at 0
+        angle = np.sqrt(a2)
+        k = 0.5 * np.sinc(angle * (0.5 / np.pi))
+        np.cos(0.5 * angle, out=d[:, 3])
+    np.multiply(phi, k[:, None], out=d[:, 0:3])
     out = np.matmul((q[:, :, None] * d[:, None, :]).reshape(m, 16), _HAMILTON)
     out /= np.sqrt(np.einsum("ij,ij->i", out, out))[:, None]
     return out
+
+
+def _rpy(rot: np.ndarray) -> np.ndarray:
+    """:func:`~cdeform_env.flight.physics.state.rotation_to_rpy` in three numpy calls (roll and
+    yaw from one arctan2 over column pairs, as world.py reads them)."""
+    m = len(rot)
+    flat = rot.reshape(m, 9)
+    rpy = np.empty((m, 3))
+    np.arctan2(flat[:, 7::-4], flat[:, 8::-8], out=rpy[:, ::2])  # (R21, R10) over (R22, R00)
+    np.arcsin(np.clip(-flat[:, 6], -1.0, 1.0), out=rpy[:, 1])
+    return rpy
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
