@@ -33,11 +33,7 @@ import numpy as np
 
 from cdeform_env.flight.drone_models import DroneModel, get_drone_model
 from cdeform_env.flight.physics import aero
-from cdeform_env.flight.physics.state import (
-    FlightView,
-    WorldState,
-    quat_to_rotation,
-)
+from cdeform_env.flight.physics.state import QUAT_TO_ROT, FlightView, WorldState
 
 __all__ = ["CONTACT_MARGIN", "BatchedWorld", "team_downwash"]
 
@@ -51,7 +47,7 @@ def team_downwash(
 ) -> np.ndarray:
     """:func:`aero.downwash_forces` of every team at once: ``positions`` (B, N, 3) -> (B, N, 3).
 
-    The same bounded gym-pybullet-drones model, pairs only within a team (dense (B, N, N)).
+    The same bounded gym-pybullet-drones model, pairs only within a team.
     """
     pos = np.asarray(positions, dtype=float)
     b, n, _ = pos.shape
@@ -65,18 +61,21 @@ def team_downwash(
     if active is not None:
         act = np.asarray(active, dtype=bool).reshape(b, n)
         mask &= act[:, :, None] & act[:, None, :]
-    if not mask.any():
+    tb, ti, tj = np.nonzero(mask)  # drone i of team tb below drone j
+    if tb.size == 0:
         return out
-    dzp = np.maximum(dz, aero.DOWNWASH_DZ_MIN)
-    d = pos[:, None, :, :2] - pos[:, :, None, :2]
-    dxy2 = (d * d).sum(axis=3)
+    dzp = np.maximum(dz[tb, ti, tj], aero.DOWNWASH_DZ_MIN)
+    flat = pos.reshape(b * n, 3)
+    below, above = tb * n + ti, tb * n + tj
+    dx = flat[above, 0] - flat[below, 0]
+    dy = flat[above, 1] - flat[below, 1]
     alpha = np.minimum(
         (c1 * (model.prop_radius / 4.0) ** 2) / (dzp * dzp),
         aero.DOWNWASH_MAX_WEIGHTS * model.weight,
     )
     beta = np.maximum(c2 * dzp + c3, aero.DOWNWASH_BETA_MIN)
-    gauss = np.exp(-0.5 * np.fmin(dxy2 / (beta * beta), 1e4))
-    out[:, :, 2] = -np.where(mask, alpha * gauss, 0.0).sum(axis=2)
+    gauss = np.exp(-0.5 * np.fmin((dx * dx + dy * dy) / (beta * beta), 1e4))
+    out[:, :, 2] = -np.bincount(below, weights=alpha * gauss, minlength=b * n).reshape(b, n)
     return out
 
 
@@ -226,7 +225,7 @@ class BatchedWorld:
         self._update_inertia()
         self._aero = None
         self._view = None
-        self._rot = quat_to_rotation(self._quat)
+        self._rot = _quat_rot(self._quat)
 
     def _copy_state(self) -> None:
         """Fresh state arrays before an in-place edit: views handed out stay as they were."""
@@ -338,7 +337,7 @@ class BatchedWorld:
         self._wb = wb = wb + dw
         self._pos = self._pos + vel * dt
         self._quat = q = _rotate_quat(self._quat, wb * dt)
-        self._rot = quat_to_rotation(q)
+        self._rot = _quat_rot(q)
         if self._pos[:, 2].min() < self._ground_check:
             self._ground()
 
@@ -429,7 +428,7 @@ class BatchedWorld:
         self._rpm[idx] = 0.0
         self._aero = None
         self._view = None
-        self._rot = quat_to_rotation(self._quat)
+        self._rot = _quat_rot(self._quat)
 
     def render(self, *args: object, **kwargs: object) -> np.ndarray:
         """Not available: the batched backend has no renderer (use physics='pybullet')."""
@@ -468,6 +467,22 @@ def _hamilton_map() -> np.ndarray:
 
 
 _HAMILTON = _hamilton_map()
+#: the 16 (i, j) index pairs of vec(q d^T), as two gathers (faster than a broadcast outer)
+_OUTER_I, _OUTER_J = np.repeat(np.arange(4), 4), np.tile(np.arange(4), 4)
+#: R is quadratic in q: its 10 distinct products q_i q_j (i <= j) @ (10, 9) give vec(R)
+_TRI_I, _TRI_J = np.triu_indices(4)
+_TRI_ROT = np.array(
+    [
+        QUAT_TO_ROT[4 * i + j] + (QUAT_TO_ROT[4 * j + i] if i != j else 0.0)
+        for i, j in zip(_TRI_I.tolist(), _TRI_J.tolist(), strict=True)
+    ]
+)
+
+
+def _quat_rot(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (M, 3, 3) of unit quaternions (M, 4) xyzw (state.quat_to_rotation
+    from the 10 distinct products)."""
+    return np.matmul(q[:, _TRI_I] * q[:, _TRI_J], _TRI_ROT).reshape(len(q), 3, 3)
 
 
 def _rotate_quat(q: np.ndarray, phi: np.ndarray) -> np.ndarray:
@@ -491,7 +506,7 @@ def _rotate_quat(q: np.ndarray, phi: np.ndarray) -> np.ndarray:
         k = 0.5 * np.sinc(angle * (0.5 / np.pi))
         np.cos(0.5 * angle, out=d[:, 3])
     np.multiply(phi, k[:, None], out=d[:, 0:3])
-    out = np.matmul((q[:, :, None] * d[:, None, :]).reshape(m, 16), _HAMILTON)
+    out = np.matmul(q[:, _OUTER_I] * d[:, _OUTER_J], _HAMILTON)
     out /= np.sqrt(np.einsum("ij,ij->i", out, out))[:, None]
     return out
 
