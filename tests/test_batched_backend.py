@@ -241,3 +241,39 @@ def test_bad_options_and_actions() -> None:
     bad[4, 0] = np.nan
     with pytest.raises(ValidationError, match="e1_cf2"):
         venv.step(bad)
+
+
+BY_THE_WALL = {
+    "name": "by-the-wall",
+    "initial_positions": [[1.0, 1.0, 1.0], [1.0, 2.5, 1.0]],
+    "final": {"principal_strains": [1, 1, 1]},
+    "duration": 1.0,
+    "hold": 3.0,
+    "obstacles": [{"name": "wall", "box": {"center": [1.6, 1.0, 1.0], "size": [0.2, 1.0, 2.0]}}],
+}
+
+
+def test_obstacle_contacts_and_events_on_both_backends() -> None:
+    scen = load_scenario(BY_THE_WALL)
+    w = BatchedWorld(2, "cf2x", 500, obstacles=scen.obstacles)
+    for x, hit in ((1.0, -1), (1.6 - 0.1 - 0.063, -1), (1.6 - 0.1 - 0.05, 0)):
+        w.reset(np.array([[x, 1.0, 1.0], [1.0, 2.5, 1.0]]))
+        assert w.contact_report()[2].tolist() == [hit, -1]
+
+    def into_the_wall(env, a):  # cf1 told to fly through the wall, cf2 holds
+        sp = np.zeros(10)
+        sp[:3] = (2.5, 1.0, 1.0) if a == "cf1" else (1.0, 2.5, 1.0)
+        return sp
+
+    got = {}
+    for physics in ("pybullet", "batched"):
+        env = cdeform_env.make_env(scen, physics=physics)
+        env.reset(seed=0)
+        for _ in range(150):
+            _, _, term, _, infos = env.step({a: into_the_wall(env, a) for a in env.agents})
+            if term.get("cf1"):
+                got[physics] = (infos["cf1"]["event"], infos["cf1"]["other"], env.t)
+                break
+        env.close()
+    assert got["batched"][:2] == got["pybullet"][:2] == ("obstacle", "wall")
+    assert abs(got["batched"][2] - got["pybullet"][2]) <= 0.021

@@ -183,6 +183,7 @@ class BatchedVectorEnv(VectorEnv):
             drag=opt.drag,
             downwash=opt.downwash,
             motor_lag=opt.motor_lag,
+            obstacles=self.scenario.obstacles,
         )
         scen = self.scenario
         self._reward = RewardFunction(opt.reward_weights, scen.delta, scen.radius, self._act.hover)
@@ -282,10 +283,17 @@ class BatchedVectorEnv(VectorEnv):
         self._advance_physics()
         self._steps += 1
         state = self.world.state()
-        ground, pairs = self.world.contacts()
+        ground, pairs, hits = self.world.contact_report()
         box = (self._box_c, self._box_h)
         ended = detect_events(
-            state.position, state.rotation, self._alive, ground, pairs, box, self._cos_max_tilt
+            state.position,
+            state.rotation,
+            self._alive,
+            ground,
+            pairs,
+            box,
+            self._cos_max_tilt,
+            hits if self.world.obstacles else None,
         )
         obs = self._observe()
         crashed = None
@@ -302,7 +310,7 @@ class BatchedVectorEnv(VectorEnv):
                         "team": team,
                         "agent": f"cf{i % n + 1}",
                         "kind": kind,
-                        "other": None if other < 0 else f"cf{other % n + 1}",
+                        "other": self._other_name(kind, other),
                         "t": float(self._steps[team] * self.control_dt),
                     }
                 )
@@ -376,18 +384,30 @@ class BatchedVectorEnv(VectorEnv):
         self._last_action = self._last_action.copy()
         self._last_action[rows] = 0.0
 
+    def _other_name(self, kind: str, other: int) -> str | None:
+        """What an event names: the other drone of a collision (cfK), the obstacle touched."""
+        if other < 0:
+            return None
+        if kind == "obstacle":
+            return self.scenario.obstacle_names[other]
+        return f"cf{other % self.team_size + 1}"
+
     def _new_scenario(self) -> Scenario:
         scen = self.scenario_fn(self._rng)  # type: ignore[misc]
         base = self.scenario
-        if scen.n_drones != self.team_size or (scen.delta, scen.radius) != (
+        same = (scen.n_drones, scen.delta, scen.radius, list(scen.obstacles)) == (
+            self.team_size,
             base.delta,
             base.radius,
-        ):
+            list(base.obstacles),
+        )
+        if not same:
             raise ValidationError(
                 "scenario_fn",
-                f"{scen.name!r} ({scen.n_drones} drones, delta {scen.delta}, r {scen.radius})",
-                f"{self.team_size} drones, delta {base.delta} and radius {base.radius} (the "
-                "scenario the vector env was built with)",
+                f"{scen.name!r} ({scen.n_drones} drones, delta {scen.delta}, r {scen.radius}, "
+                f"{len(scen.obstacles)} obstacles)",
+                f"{self.team_size} drones, delta {base.delta}, radius {base.radius} and the "
+                "obstacles of the scenario the vector env was built with",
             )
         return scen
 

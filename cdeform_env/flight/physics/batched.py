@@ -20,26 +20,34 @@ exact rotation of ``w dt``. Motor lag, the aerodynamic hold at ``aero_hz``, inac
 Contacts are not a constraint solver: ground contact is the lowest point of the drone's
 cylinder at or below ``CONTACT_MARGIN`` (it then rests: lifted onto the plane, velocities
 zeroed), drone-drone contact is two cylinders of the same team overlapping within the margin
-(level-cylinder test: horizontal centre distance < 2r and vertical < h). The env ends both
-kinds of drones at once (collision, crash) and parks them, so only the events matter, and
-those are the ones PyBullet reports (tests/test_batched_backend.py).
+(level-cylinder test: horizontal centre distance < 2r and vertical < h), and an obstacle
+(the scenario's static boxes and cylinders, physics/obstacles.py) is touched when the exact
+signed distance (planner.obstacles) of a point of the drone's cylinder surface (2 rims of
+:data:`RIM_POINTS` points and the 2 disc centres, so within 1.2 mm of the true surface) is
+within the margin. The env ends all these drones at once (collision, obstacle, crash) and
+parks them, so only the events matter, and those are the ones PyBullet reports
+(tests/test_batched_backend.py).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from cdeform_env.flight.drone_models import DroneModel, get_drone_model
 from cdeform_env.flight.physics import aero
 from cdeform_env.flight.physics.state import QUAT_TO_ROT, FlightView, WorldState
+from cdeform_env.planner.obstacles import Obstacle
 
 __all__ = ["CONTACT_MARGIN", "BatchedWorld", "team_downwash"]
 
 #: PyBullet reports contact points up to about a millimetre apart (measured with the cylinder
 #: bodies of bodies.py: ground contact at 0.5 mm above the plane, drones 1 mm apart in x).
 CONTACT_MARGIN = 1.5e-3
+#: Points per rim of the drone cylinder in the obstacle test (chord error r (1 - cos(pi/16))).
+RIM_POINTS = 16
 
 
 def team_downwash(
@@ -99,6 +107,7 @@ class BatchedWorld:
         downwash: bool = False,
         motor_lag: bool = False,
         aero_hz: int = 100,
+        obstacles: Sequence[Obstacle] = (),
     ) -> None:
         for name, v in (("n_drones", n_drones), ("n_teams", n_teams), ("physics_hz", physics_hz)):
             if int(v) != v or v < 1:
@@ -141,6 +150,12 @@ class BatchedWorld:
         self._rot = np.tile(np.eye(3), (m, 1, 1))
         self._aero: tuple[int, np.ndarray, np.ndarray | None] | None = None
         self._view: FlightView | None = None
+        self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
+        ang = np.arange(RIM_POINTS) * (2.0 * np.pi / RIM_POINTS)
+        rim = np.stack([self._r * np.cos(ang), self._r * np.sin(ang), np.zeros_like(ang)], 1)
+        pts = [rim + (0.0, 0.0, z) for z in (-self._half_h, self._half_h)]
+        pts.append(np.array([[0.0, 0.0, -self._half_h], [0.0, 0.0, self._half_h]]))
+        self._surface = np.concatenate(pts)  # (P, 3) body frame
         self.step_count = 0
         for i in range(m):  # parked in a row on the ground, as bodies.py builds them
             self._pos[i] = (4.0 * self._r * i, 0.0, self._half_h)
@@ -404,6 +419,29 @@ class BatchedWorld:
         tb, ti, tj = np.nonzero(touch)
         base = tb * n
         return ground, sorted(zip((base + ti).tolist(), (base + tj).tolist(), strict=True))
+
+    def contact_report(self) -> tuple[np.ndarray, list[tuple[int, int]], np.ndarray]:
+        """:meth:`contacts` and, per drone, the index of an obstacle it touches (M,) int
+        (-1: none), as PhysicsWorld.contact_report."""
+        ground, pairs = self.contacts()
+        return ground, pairs, self.obstacle_hits()
+
+    def obstacle_hits(self) -> np.ndarray:
+        """(M,) index of the first obstacle each drone's cylinder touches, -1 for none."""
+        m = self.n_drones
+        hits = np.full(m, -1, dtype=int)
+        reach = math.hypot(self._r, self._half_h) + CONTACT_MARGIN
+        for k, obs in enumerate(self.obstacles):
+            near = np.flatnonzero((obs.signed_distance(self._pos) <= reach) & (hits < 0))
+            if near.size == 0:
+                continue
+            # the surface points in the world: p + R s, (k, P, 3)
+            pts = self._pos[near, None, :] + np.einsum(
+                "kij,pj->kpi", self._rot[near], self._surface
+            )
+            touch = obs.signed_distance(pts).min(axis=1) <= CONTACT_MARGIN
+            hits[near[touch]] = k
+        return hits
 
     def ground_contacts(self) -> np.ndarray:
         """(M,) bool: drone touching the ground plane."""
