@@ -24,6 +24,7 @@ line on stderr and exit code 2; any other exception is a bug and keeps its trace
 
 from __future__ import annotations
 
+import reprlib
 from typing import Any
 
 __all__ = [
@@ -39,6 +40,7 @@ __all__ = [
     "UnsafePlanError",
     "UsageError",
     "ValidationError",
+    "excerpt",
 ]
 
 
@@ -53,7 +55,7 @@ class ValidationError(CdeformError):
         self.field = field
         self.value = value
         self.expected = expected
-        super().__init__(f"{field}: got {_short(value)}, expected {expected}")
+        super().__init__(f"{field}: got {excerpt(value)}, expected {expected}")
 
 
 class ScenarioError(ValidationError):
@@ -89,14 +91,40 @@ class ExportError(CdeformError):
 
 
 class PolicyFileError(CdeformError):
-    """A learned policy file is missing, corrupt, or made for a different observation layout."""
+    """A learned policy file is missing, corrupt, or made for a different observation layout.
+
+    ``field`` names the member or metadata key at fault (None when the message says it).
+    """
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        self.field = field
+        super().__init__(message)
 
 
 class LeaderboardError(CdeformError):
     """Some flights failed; the others are cached, so a re-run only flies the failures."""
 
 
-def _short(value: Any, limit: int = 120) -> str:
-    """repr() cut to a readable length for one-line error messages."""
-    text = repr(value)
+#: Bounded repr: a few items per level, a few levels, long strings cut (an excerpt of a value
+#: costs O(1) whatever its size: a list of aliases expanding to billions is never walked).
+_EXCERPT = reprlib.Repr()
+for _name, _limit in (("maxlevel", 3), ("maxstring", 80), ("maxlong", 40), ("maxother", 80)):
+    setattr(_EXCERPT, _name, _limit)
+for _name in ("maxtuple", "maxlist", "maxarray", "maxdict", "maxset", "maxfrozenset", "maxdeque"):
+    setattr(_EXCERPT, _name, 6)
+
+
+def excerpt(value: Any, limit: int = 120) -> str:
+    """A short excerpt of repr(value) for one-line error messages (never the whole value)."""
+    try:
+        if isinstance(value, str):  # the head of a string, as before (its repr is cut below)
+            text = repr(value[: 2 * limit])
+        else:
+            text = _EXCERPT.repr(value)
+    except Exception:  # a broken __repr__ must not hide the error being reported
+        text = f"<{type(value).__name__}>"
+    text = " ".join(text.split()) if "\n" in text else text
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+_short = excerpt  # the name used before excerpt() was public

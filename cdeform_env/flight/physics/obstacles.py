@@ -23,9 +23,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import pybullet as p
 from scipy.spatial.transform import Rotation
 
+from cdeform_env.flight.physics.quiet import pybullet as p
 from cdeform_env.planner.obstacles import Obstacle
 
 __all__ = ["OBSTACLE_RGBA", "create_obstacle_bodies"]

@@ -47,7 +47,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import pybullet as p
 
 from cdeform_env.flight.drone_models import DroneModel, get_drone_model
 from cdeform_env.flight.physics import aero
@@ -58,6 +57,7 @@ from cdeform_env.flight.physics.bodies import (
     create_drone_bodies,
 )
 from cdeform_env.flight.physics.obstacles import create_obstacle_bodies
+from cdeform_env.flight.physics.quiet import pybullet as p
 from cdeform_env.flight.physics.render import Renderer
 from cdeform_env.flight.physics.state import QUAT_TO_ROT, FlightView, WorldState, freeze
 from cdeform_env.planner.obstacles import Obstacle

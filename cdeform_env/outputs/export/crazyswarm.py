@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike
 
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import staging_dir
 from cdeform_env.common.errors import ExportError
 from cdeform_env.outputs.export.polynomials import (
@@ -322,7 +323,7 @@ def _is_previous_export(path: Path) -> bool:
     manifest = path / MANIFEST
     try:
         return json.loads(manifest.read_text()).get("generator") == GENERATOR
-    except (OSError, ValueError, AttributeError):
+    except (OSError, ValueError, AttributeError, RecursionError):
         return False
 
 
@@ -435,6 +436,6 @@ def export_scenario(
                 {"name": name, **o.model_dump(exclude_none=True, exclude={"name"})}
                 for name, o in zip(scenario.obstacle_names, scenario.obstacles, strict=True)
             ]
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+        (tmp / MANIFEST).write_text(strict_json.dumps(manifest, indent=2) + "\n")
         _move_into_place(tmp, out_dir)
     return result
