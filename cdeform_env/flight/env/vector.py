@@ -1,6 +1,6 @@
 """A native vector env of many teams on the batched backend: one slot per agent, no SuperSuit.
 
-~480 lines: the gymnasium VectorEnv API, per-team episodes and partial resets, and the array
+~510 lines: the gymnasium VectorEnv API, per-team episodes and partial resets, and the array
 versions of the ParallelEnv's per-step work (references per team, neighbours within teams,
 events, observations, rewards) that a per-agent dict API cannot share.
 

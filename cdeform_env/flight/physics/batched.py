@@ -1,6 +1,6 @@
 """The batched physics backend: every drone of every team in one numpy pass (no PyBullet).
 
-~500 lines: PhysicsWorld's whole API (reset, step, state reads, aerodynamics, contacts, parking)
+~590 lines: PhysicsWorld's whole API (reset, step, state reads, aerodynamics, contacts, parking)
 over teams, plus the integrator and its quaternion algebra, kept in one module so a physics
 step is a fixed, small number of numpy calls.
 
