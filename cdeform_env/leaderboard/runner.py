@@ -1,10 +1,10 @@
 """Leaderboard engine: fly every (controller, suite entry, seed), cache the scorecards, rank.
 
 Suites are in suites.py, the cache (code version, keys, records) in cache.py, the ranking rule in
-ranking.py and the Markdown/HTML files in render.py; this module runs the flights (serially or
-in a process pool) and writes ``leaderboard.{json,md,html,png}`` (png: the chart of chart.py,
-also embedded in the html). Each flight also writes its report
-into ``out_dir/entries/<controller>/<entry>-s<seed>/``.
+ranking.py and the Markdown/HTML files in render.py; this module runs the flights (serially, in
+a process pool, or as Ray tasks through ray_backend.py) and writes
+``leaderboard.{json,md,html,png}`` (png: the chart of chart.py, also embedded in the html). Each
+flight also writes its report into ``out_dir/entries/<controller>/<entry>-s<seed>/``.
 """
 
 from __future__ import annotations
@@ -82,12 +82,18 @@ def run_leaderboard(
     out_dir: str | os.PathLike = DEFAULT_OUT_DIR,
     fly_fn: FlyFn | None = None,
     progress: bool = True,
+    ray: str | None = None,
+    ray_retries: int = 3,
+    ray_runtime_env: dict | None = None,
 ) -> dict[str, Any]:
     """Fly what is not cached, rank, and write leaderboard.{json,md,html,png} into out_dir.
 
     seeds overrides every entry's seeds. fly_fn defaults to cdeform_env.runs.fly_entry; with
-    jobs > 1 it must pickle (a module-level function). Returns the leaderboard.json content plus
-    "stats": {"flown", "cached"}.
+    jobs > 1 or ray it must pickle (a module-level function). ray: fly as Ray tasks on a new
+    local instance ("local", with `jobs` CPUs when jobs > 1) or an existing cluster ("auto",
+    "host:port"), each retried up to ray_retries times, with ray_runtime_env (ray_backend.py).
+    Returns the leaderboard.json content plus "stats": {"flown", "cached"} (with Ray also
+    "ray_nodes": flights flown per node id).
     """
     controllers = list(dict.fromkeys(controllers))
     if not controllers:
@@ -126,8 +132,33 @@ def run_leaderboard(
         results[key] = metrics
 
     failures: list[str] = []
+    ray_nodes: dict[str, int] | None = None
     with _progress(len(pending), progress) as bar:
-        if jobs == 1 or len(pending) <= 1:
+        if ray is not None:
+            from cdeform_env.leaderboard import ray_backend
+
+            flights = [
+                ray_backend.RayFlight(
+                    label=f"{t[0]} / {t[1].name} / seed {t[2]}",
+                    args=(fly_fn, t[0], t[1], t[2]),
+                    rel_dir=_entry_dir(t[0], t[1], t[2]),
+                    controller=t[0],
+                    code_version=versions[t[0]],
+                )
+                for t in pending
+            ]
+            failures, ray_nodes = ray_backend.fly_on_ray(
+                flights,
+                _fly_task,
+                out_dir,
+                lambda i, metrics: store(pending[i], metrics),
+                bar,
+                address=ray,
+                max_retries=ray_retries,
+                num_cpus=jobs if jobs > 1 else None,
+                runtime_env=ray_runtime_env,
+            )
+        elif jobs == 1 or len(pending) <= 1:
             for task in pending:
                 controller, entry, seed, _ = task
                 bar.set_postfix_str(f"{controller} {entry.name} s{seed}", refresh=False)
@@ -209,4 +240,7 @@ def run_leaderboard(
     atomic_write_bytes(out_dir / CHART_FILE, chart)
     atomic_write_text(out_dir / "leaderboard.md", render_markdown(board))
     atomic_write_text(out_dir / "leaderboard.html", render_html(board, chart))
-    return {**board, "stats": {"flown": len(pending), "cached": n_cached}}
+    stats: dict[str, Any] = {"flown": len(pending), "cached": n_cached}
+    if ray_nodes is not None:
+        stats["ray_nodes"] = ray_nodes  # flights per Ray node id
+    return {**board, "stats": stats}
