@@ -1,7 +1,8 @@
 """Leaderboard flights as Ray tasks: a local instance, a real two-node cluster, a killed worker.
 
-The cluster is two `ray start` processes (head + one worker node, one CPU each, tests/ray_cluster.py),
-stopped in the module's teardown. Real flights are short versions of the paper scenarios.
+The cluster is two `ray start` processes (head + one worker node, one CPU each; see
+tests/ray_cluster.py), stopped in the module's teardown. Real flights are short versions of the
+paper scenarios.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ ray = pytest.importorskip("ray", reason="needs the [ray] extra: pip install -e '
 from cdeform_env.common.errors import LeaderboardError, ValidationError  # noqa: E402
 from cdeform_env.leaderboard import SuiteEntry, run_leaderboard  # noqa: E402
 from cdeform_env.runs import fly_entry  # noqa: E402
-from ray_cluster import ROOT, LocalCluster  # noqa: E402
+from tests.ray_cluster import ROOT, LocalCluster  # noqa: E402
 
 # the test's fly functions travel to the workers by value (the workers cannot import this file)
 ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
