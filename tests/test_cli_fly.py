@@ -119,6 +119,10 @@ def test_fly_json_prints_the_scorecard(tmp_path, capsys):
             "controller 'pid' does not support action_type='rpm'; supported: setpoint",
         ),
         (["leaderboard", "--controllers", "pid,bogus"], "controller: got 'bogus'"),
+        (["leaderboard", "--ray", "--ray-runtime-env", "[1]"], "--ray-runtime-env: got '[1]'"),
+        (["leaderboard", "--ray", "auto", "--ray-retries", "-1"], "--ray-retries: got -1"),
+        (["train", "--engine", "nope"], "train: no trainer 'nope'"),
+        (["plan", "paper-2d", "--bogus"], "unrecognized arguments: --bogus"),
         (["export", "crazyswarm", "nope"], "scenario: got 'nope'"),
     ],
 )

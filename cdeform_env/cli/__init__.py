@@ -48,7 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `cdeform` console script."""
     try:
-        args = build_parser().parse_args(argv)
+        args, extra = build_parser().parse_known_args(argv)
+        if getattr(args, "passes_extra_args", False):
+            args.extra_args = extra  # `cdeform train`: the trainer's own flags
+        elif extra:
+            raise UsageError(f"unrecognized arguments: {' '.join(extra)}")
         return int(args.func(args) or 0)
     except CdeformError as exc:
         sys.stderr.write(f"cdeform: error: {exc}\n")

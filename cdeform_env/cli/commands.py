@@ -5,9 +5,10 @@ its crazyflies.yaml and cfN.csv files are flown exactly as they would be uploade
 (outputs.export.crazyswarm.load_export_folder).
 
 Controller names are resolved by ``cdeform_env.runs`` (fly) and checked here (leaderboard).
-`cdeform train` runs a trainer registered under the entry-point group
-``cdeform_env.trainers`` (``ppo = "train.ppo:main"`` in pyproject.toml): the library never
-imports ``train``.
+`cdeform train [--engine NAME]` runs a trainer registered under the entry-point group
+``cdeform_env.trainers`` (``ppo = "train.ppo:main"``, ``rllib = "train.rllib:main"`` in
+pyproject.toml): the library never imports ``train``. `cdeform leaderboard --ray [ADDRESS]` flies
+as Ray tasks (leaderboard/ray_backend.py).
 """
 
 from __future__ import annotations
@@ -64,7 +65,26 @@ def register(sub: Any) -> None:
         "the learned one included)",
     )
     board.add_argument("--seeds", default=None, help="comma-separated seeds (default per suite)")
-    board.add_argument("--jobs", type=int, default=1)
+    board.add_argument("--jobs", type=int, default=1, help="worker processes (with --ray: CPUs)")
+    board.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="fly each flight as a Ray task (the [ray] extra): alone, on a new local Ray "
+        "instance; 'auto' or host:port, on a running cluster (docs/ray.md)",
+    )
+    board.add_argument(
+        "--ray-retries", type=int, default=3, help="retries of a failed flight task (default 3)"
+    )
+    board.add_argument(
+        "--ray-runtime-env",
+        default=None,
+        metavar="JSON",
+        help='Ray runtime_env for the workers, e.g. \'{"py_modules": ["cdeform_env", "agents"]}\' '
+        "to ship this checkout's code to a cluster",
+    )
     board.add_argument("--out", default="leaderboard")
     board.set_defaults(func=cmd_leaderboard)
 
@@ -76,11 +96,20 @@ def register(sub: Any) -> None:
     export.add_argument("--channel", type=int, default=80)
     export.set_defaults(func=cmd_export)
 
-    train = sub.add_parser("train", help="train a PPO follower (needs the [train] extra)")
-    train.add_argument(
-        "rest", nargs=argparse.REMAINDER, help="arguments of the trainer (python -m train.ppo)"
+    train = sub.add_parser(
+        "train",
+        help="train a PPO follower (needs the [train] extra; --engine rllib: the [ray] extra)",
+        description="Every argument but --engine goes to the trainer (python -m train.ppo "
+        "--help, python -m train.rllib --help).",
+        allow_abbrev=False,  # the trainer's own flags are never taken for abbreviations here
     )
-    train.set_defaults(func=cmd_train)
+    train.add_argument(
+        "--engine",
+        default=DEFAULT_TRAINER,
+        help="the trainer: ppo (SB3, python -m train.ppo) or rllib (RLlib, python -m "
+        "train.rllib, the [ray] extra); any name in the entry-point group cdeform_env.trainers",
+    )
+    train.set_defaults(func=cmd_train, passes_extra_args=True)
 
 
 def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
@@ -156,12 +185,35 @@ def _seeds(text: str | None) -> list[int] | None:
         raise UsageError(f"--seeds: got {text!r}, expected comma-separated integers") from None
 
 
+def _runtime_env(text: str | None) -> dict[str, Any] | None:
+    """--ray-runtime-env parsed: a JSON object, or None."""
+    if text is None:
+        return None
+    try:
+        value = json.loads(text)
+    except ValueError:
+        value = None
+    if not isinstance(value, dict):
+        raise UsageError(f"--ray-runtime-env: got {text!r}, expected a JSON object")
+    return value
+
+
+def _require_ray() -> None:
+    """A one-line error when Ray (the [ray] extra) is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise UsageError("--ray: Ray is not installed; pip install -e '.[ray]' (docs/ray.md)")
+
+
 def cmd_leaderboard(args: argparse.Namespace) -> int:
     """Fly (or reuse cached) suite entries for each controller and write the ranking."""
     from cdeform_env.leaderboard import run_leaderboard
 
     if args.jobs < 1:
         raise UsageError(f"--jobs: got {args.jobs}, expected >= 1")
+    if args.ray_retries < 0:
+        raise UsageError(f"--ray-retries: got {args.ray_retries}, expected >= 0")
     import agents
 
     if args.controllers is None:
@@ -172,12 +224,21 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
             raise UsageError(f"--controllers: got {args.controllers!r}, expected at least one name")
     for name in controllers:
         agents.resolve_controller(name)  # fail fast on unknown names
+    ray_options: dict[str, Any] = {}
+    if args.ray is not None:
+        ray_options = {
+            "ray": args.ray,
+            "ray_retries": args.ray_retries,
+            "ray_runtime_env": _runtime_env(args.ray_runtime_env),
+        }
+        _require_ray()
     result = run_leaderboard(
         controllers,
         suite=args.suite,
         seeds=_seeds(args.seeds),
         jobs=args.jobs,
         out_dir=Path(args.out),
+        **ray_options,
     )
     from rich.console import Console
     from rich.table import Table
@@ -220,8 +281,8 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    """Run the registered trainer (`python -m train.ppo` for the default, ppo)."""
-    return int(load_trainer(DEFAULT_TRAINER)(args.rest) or 0)
+    """Run the registered trainer `--engine` with the other arguments (main passes them)."""
+    return int(load_trainer(args.engine)(list(args.extra_args)) or 0)
 
 
 def load_trainer(name: str) -> Any:
