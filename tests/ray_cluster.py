@@ -3,14 +3,15 @@
 Each node is `ray start --block` in its own process group (stopped by killing that group, never
 every Ray process of the machine), bound to 127.0.0.1, with a small object store, its own
 temp dir. Ray 2.61 turns token authentication on (reference §6): the nodes use the same token as
-this process, the user's (``~/.ray/auth_token``, which the first Ray to start writes when it is
-missing, or ``RAY_AUTH_TOKEN_PATH``): a Ray client caches the token it first read, so a test
-token would lock out a process that used Ray before.
+this process, the user's (``RAY_AUTH_TOKEN_PATH``, else ``~/.ray/auth_token``, written here when
+missing, as a local ``ray.init`` does; ``ray start --head`` does not): a Ray client caches the
+token it first read, so a test-only token would lock out a process that used Ray before.
 """
 
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -32,12 +33,24 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def ensure_auth_token() -> Path:
+    """The token file this process and the nodes use; a random one is created if none exists."""
+    path = Path(os.environ.get("RAY_AUTH_TOKEN_PATH") or Path.home() / ".ray" / "auth_token")
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(secrets.token_hex(32))
+    return path
+
+
 class LocalCluster:
     """`ray start --head` plus worker nodes, each with its own CPU count; stop() ends them all."""
 
     def __init__(self) -> None:
         # short: Ray puts unix sockets under the temp dir (paths are limited to ~107 bytes)
         self.root = Path(tempfile.mkdtemp(prefix="cdr", dir="/tmp"))
+        ensure_auth_token()
         self.env = {
             **os.environ,
             "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
