@@ -146,6 +146,9 @@ def test_failures_are_retried_then_reported_and_the_rest_cached(cluster, tmp_pat
     assert len(list((tmp_path / "lb" / "cache").glob("*.json"))) == 1  # pid's flight kept
     with pytest.raises(ValidationError, match="ray: got ''"):
         run_leaderboard(["pid"], FAKE[:1], out_dir=tmp_path / "x", fly_fn=fly, ray="")
+    with pytest.raises(ValidationError, match="ray_retries: got -1"):
+        run_leaderboard(["pid"], FAKE[:1], out_dir=tmp_path / "x", ray="auto", ray_retries=-1)
+    assert not (tmp_path / "x").exists()  # refused before anything is written
 
 
 def test_two_node_cluster_matches_the_local_run(cluster, local_run, tmp_path):

@@ -29,7 +29,7 @@ from typing import Any
 from cdeform_env.common.atomic import atomic_write_bytes, staging_dir
 from cdeform_env.common.errors import CdeformError, ValidationError
 
-__all__ = ["LOCAL", "RayFlight", "connect", "fly_on_ray"]
+__all__ = ["LOCAL", "RayFlight", "check_options", "connect", "fly_on_ray"]
 
 #: The `--ray` value (and the CLI's default when no address is given) that starts a new local
 #: Ray instance; anything else ("auto", "host:port", "ray://...") joins an existing cluster.
@@ -155,6 +155,14 @@ def connect(address: str, *, num_cpus: int | None = None, runtime_env: dict | No
     return True
 
 
+def check_options(address: Any, retries: Any) -> None:
+    """ValidationError for a `ray` address that is not a non-empty string or bad retries."""
+    if not (isinstance(address, str) and address):
+        raise ValidationError("ray", address, f"{LOCAL!r}, 'auto' or a cluster's host:port")
+    if not (isinstance(retries, int) and not isinstance(retries, bool) and retries >= 0):
+        raise ValidationError("ray_retries", retries, "an integer >= 0")
+
+
 def _reason(exc: BaseException) -> str:
     """The flight's own exception inside a RayTaskError, else Ray's (worker died, ...)."""
     cause = getattr(exc, "cause", None)
@@ -179,10 +187,7 @@ def fly_on_ray(
     cache record). Returns one line per flight that failed (after Ray's retries), with why, and
     how many flights each Ray node (by node id) flew.
     """
-    if not (isinstance(address, str) and address):
-        raise ValidationError("ray", address, f"{LOCAL!r}, 'auto' or a cluster's host:port")
-    if not (isinstance(max_retries, int) and max_retries >= 0):
-        raise ValidationError("max_retries", max_retries, "an integer >= 0")
+    check_options(address, max_retries)
     if not flights:
         return [], {}
     import ray

@@ -100,6 +100,10 @@ def run_leaderboard(
         raise ValidationError("controllers", controllers, "at least one controller")
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ValidationError("jobs", jobs, "an integer >= 1")
+    if ray is not None:
+        from cdeform_env.leaderboard.ray_backend import check_options
+
+        check_options(ray, ray_retries)
     entries = suite_entries(suite)
     seed_override = None if seeds is None else tuple(sorted({int(s) for s in seeds}))
     out_dir = Path(out_dir)
