@@ -146,6 +146,8 @@ def test_failures_are_retried_then_reported_and_the_rest_cached(cluster, tmp_pat
     assert len(list((tmp_path / "lb" / "cache").glob("*.json"))) == 1  # pid's flight kept
     with pytest.raises(ValidationError, match="ray: got ''"):
         run_leaderboard(["pid"], FAKE[:1], out_dir=tmp_path / "x", fly_fn=fly, ray="")
+    with pytest.raises(ValidationError, match="ray: got '127.0.0.1:1', expected the host:port"):
+        run_leaderboard(["pid"], FAKE[:1], out_dir=tmp_path / "y", fly_fn=fly, ray="127.0.0.1:1")
     with pytest.raises(ValidationError, match="ray_retries: got -1"):
         run_leaderboard(["pid"], FAKE[:1], out_dir=tmp_path / "x", ray="auto", ray_retries=-1)
     assert not (tmp_path / "x").exists()  # refused before anything is written
@@ -213,3 +215,18 @@ def test_a_worker_killed_mid_run_loses_nothing(cluster, local_run, tmp_path):
     want = [row for row in local["entries"] if row["controller"] == "mellinger"]
     assert res["entries"] == want  # nothing lost, same numbers
     assert len(list((tmp_path / "lb" / "cache").glob("*.json"))) == 2
+
+
+def test_cli_leaderboard_on_the_cluster(cluster, local_run, tmp_path, monkeypatch, capsys):
+    from cdeform_env.cli import main
+    from cdeform_env.leaderboard import SUITES
+
+    monkeypatch.setitem(SUITES, "quick", TINY)  # the CLI's suite, shortened
+    out = tmp_path / "cli"
+    argv = ["leaderboard", "--controllers", "mellinger", "--ray", cluster.address]
+    argv += ["--ray-runtime-env", json.dumps(CODE), "--out", str(out)]
+    assert main(argv) == 0
+    board = json.loads((out / "leaderboard.json").read_text())
+    want = [row for row in local_run[1]["entries"] if row["controller"] == "mellinger"]
+    assert board["entries"] == want
+    assert "written: leaderboard.json" in capsys.readouterr().out

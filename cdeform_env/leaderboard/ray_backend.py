@@ -120,6 +120,7 @@ def write_report(out_dir: Path, files: Mapping[str, bytes]) -> None:
                 pass
         out_dir.mkdir(parents=True, exist_ok=True)
         for rel in sorted(files, key=lambda r: (r == "report.html", r)):
+            (out_dir / rel).parent.mkdir(parents=True, exist_ok=True)
             atomic_write_bytes(out_dir / rel, files[rel])
 
 
@@ -146,6 +147,7 @@ def connect(address: str, *, num_cpus: int | None = None, runtime_env: dict | No
             **kwargs,
         )
     else:
+        _check_reachable(address)
         try:
             ray.init(address=address, **kwargs)
         except ConnectionError as exc:
@@ -153,6 +155,19 @@ def connect(address: str, *, num_cpus: int | None = None, runtime_env: dict | No
                 "ray", address, f"the address of a running Ray cluster ({exc})"
             ) from None
     return True
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """A clear error for a host:port nobody listens on (Ray itself retries for minutes)."""
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return  # "auto", ray://..., or something Ray resolves itself
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ValidationError(
+            "ray", address, f"the host:port of a running Ray cluster's head (connecting: {exc})"
+        ) from None
 
 
 def check_options(address: Any, retries: Any) -> None:
