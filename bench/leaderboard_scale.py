@@ -12,9 +12,10 @@ own, without scheduling). Ray's start-up (ray.init of a local instance and its s
 measured apart, and so is the per-task overhead: `--overhead-tasks` flights of a function that
 does no flying (it writes a one-line report) through the same ray_backend path, against the
 same on the process pool. Both backends' metrics are compared flight by flight (they must be
-identical). The projection assumes nodes like this machine's cores (2 per node) and flights
-that are independent: wall(N) = start-up + ceil(flights / (2 N)) waves of (mean flight +
-per-task overhead), and never below the longest flight. Writes a rich table to stdout and JSON
+identical). The projection assumes nodes like this machine (2 cores each) and independent
+flights: wall(N) = Ray start-up + max((sum of flight times + flights x per-task overhead) / 2N,
+longest flight + per-task overhead), as measured and scaled to a lab of `--lab` controllers;
+`--reproject` recomputes it from the saved JSON. Writes a rich table to stdout and JSON
 to bench/results/leaderboard_scale.json.
 """
 
@@ -23,7 +24,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import math
 import os
 import platform
 import statistics
@@ -133,15 +133,31 @@ def overhead(n: int, work: Path) -> dict[str, float]:
     out["ray_startup_s"] = round(start, 2)
     out["ray_per_task_s"] = round((out["ray_wall_s"] - start) / n, 4)
     out["jobs2_per_task_s"] = round(out["jobs2_wall_s"] / n, 4)
+    out["tasks"] = n
     return out
 
 
 def projection(
-    n_flights: int, mean_s: float, max_s: float, per_task: float, start: float, nodes: int
+    n_flights: float, sum_s: float, max_s: float, per_task: float, start: float, nodes: int
 ) -> float:
     """Projected wall seconds on `nodes` nodes of CORES_PER_NODE cores (see the docstring)."""
-    waves = math.ceil(n_flights / (CORES_PER_NODE * nodes))
-    return round(start + max(waves * (mean_s + per_task), max_s + per_task), 1)
+    slots = CORES_PER_NODE * nodes
+    return round(start + max((sum_s + per_task * n_flights) / slots, max_s + per_task), 1)
+
+
+def add_projections(results: dict[str, Any], nodes: list[int], lab: int) -> None:
+    """projection_s per suite (as measured, and for `lab` controllers) from the measurements."""
+    over = results["overhead"]
+    scale = lab / len(results["controllers"])
+    for r in results["suites"].values():
+        flights = r["jobs2"]["flights"]
+        sum_s = statistics.mean([r[b]["flight_sum_s"] for b in ("jobs2", "ray")])
+        max_s = max(r[b]["flight_max_s"] for b in ("jobs2", "ray"))
+        args = (max_s, over["ray_per_task_s"], over["ray_startup_s"])
+        r["projection_s"] = {str(n): projection(flights, sum_s, *args, n) for n in nodes}
+        r[f"projection_{lab}_controllers_s"] = {
+            str(n): projection(flights * scale, sum_s * scale, *args, n) for n in [1, *nodes]
+        }
 
 
 def git_revision() -> str:
@@ -164,12 +180,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--controllers", default=",".join(agents.BUILTIN))
     p.add_argument("--overhead-tasks", type=int, default=100)
     p.add_argument("--nodes", default="10,100", help="cluster sizes of the projection")
+    p.add_argument("--lab", type=int, default=10, help="controllers of the projected lab")
+    p.add_argument(
+        "--reproject",
+        action="store_true",
+        help="recompute the projections of the saved JSON (no flights)",
+    )
     args = p.parse_args(argv)
+    nodes = [int(n) for n in args.nodes.split(",")]
+    if args.reproject:
+        results = json.loads(RESULTS.read_text())
+        add_projections(results, nodes, args.lab)
+        return report(results, nodes, args.lab)
     suites = [s for s in args.suites.split(",") if s]
     for s in suites:
         suite_entries(s)  # ValidationError on an unknown suite
     controllers = [c for c in args.controllers.split(",") if c]
-    nodes = [int(n) for n in args.nodes.split(",")]
     import ray
 
     results: dict[str, Any] = {
@@ -182,25 +208,24 @@ def main(argv: list[str] | None = None) -> int:
     }
     with tempfile.TemporaryDirectory(prefix="lb-scale-") as tmp:
         work = Path(tmp)
-        results["overhead"] = over = overhead(args.overhead_tasks, work)
+        results["overhead"] = overhead(args.overhead_tasks, work)
         for suite in suites:
             runs = {b: fly_suite(suite, controllers, b, work) for b in ("jobs2", "ray")}
             same = runs["jobs2"].pop("entries") == runs["ray"].pop("entries")
-            flights = runs["jobs2"]["flights"]
-            mean_s = statistics.mean([runs[b]["flight_mean_s"] for b in runs])
-            max_s = max(runs[b]["flight_max_s"] for b in runs)
             results["suites"][suite] = {
                 **runs,
                 "identical_metrics": same,
                 "ray_over_jobs2": round(runs["ray"]["wall_s"] / runs["jobs2"]["wall_s"], 3),
-                "projection_s": {
-                    str(n): projection(
-                        flights, mean_s, max_s, over["ray_per_task_s"], over["ray_startup_s"], n
-                    )
-                    for n in nodes
-                },
                 "entries_per_seed": len(SUITES[suite]),
             }
+    results["load_end"] = load()
+    add_projections(results, nodes, args.lab)
+    return report(results, nodes, args.lab)
+
+
+def report(results: dict[str, Any], nodes: list[int], lab: int) -> int:
+    """Print the table and write the JSON."""
+    over = results["overhead"]
     table = Table(title="leaderboard wall time: --jobs 2 vs --ray (local instance, 2 CPUs)")
     for col in (
         "suite",
@@ -229,10 +254,16 @@ def main(argv: list[str] | None = None) -> int:
     console = Console(width=170)
     console.print(table)
     console.print(
-        f"overhead ({args.overhead_tasks} no-op flights): Ray start-up {over['ray_startup_s']} s, "
+        f"overhead ({over.get('tasks', '?')} no-op flights): Ray start-up {over['ray_startup_s']} s, "
         f"per task {1000 * over['ray_per_task_s']:.1f} ms on Ray, "
-        f"{1000 * over['jobs2_per_task_s']:.1f} ms on the process pool; load {load()}"
+        f"{1000 * over['jobs2_per_task_s']:.1f} ms on the process pool; "
+        f"load at the end {results.get('load_end')}"
     )
+    for suite, r in results["suites"].items():
+        proj = ", ".join(
+            f"{n} nodes {v:.0f} s" for n, v in r[f"projection_{lab}_controllers_s"].items()
+        )
+        console.print(f"{suite} for {lab} controllers, projected: {proj}")
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(results, indent=2) + "\n")
     console.print(f"written: {RESULTS.relative_to(ROOT)}")
