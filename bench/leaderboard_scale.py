@@ -254,7 +254,8 @@ def report(results: dict[str, Any], nodes: list[int], lab: int) -> int:
     console = Console(width=170)
     console.print(table)
     console.print(
-        f"overhead ({over.get('tasks', '?')} no-op flights): Ray start-up {over['ray_startup_s']} s, "
+        f"overhead ({over.get('tasks', '?')} no-op flights): "
+        f"Ray start-up {over['ray_startup_s']} s, "
         f"per task {1000 * over['ray_per_task_s']:.1f} ms on Ray, "
         f"{1000 * over['jobs2_per_task_s']:.1f} ms on the process pool; "
         f"load at the end {results.get('load_end')}"
