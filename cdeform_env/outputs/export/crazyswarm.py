@@ -10,7 +10,9 @@ back (``cdeform fly DIR``).
 Output is built in a staging folder next to ``out_dir`` (common.atomic.staging_dir) and moved
 into place, so a failure leaves nothing half-written. An existing ``out_dir`` must be empty or a
 previous export (it has this module's ``export.json``), which is then replaced; anything else is
-refused.
+refused. A keyframed plan is fitted per segment (polynomials.fit_keyframed_plan). ~420 lines:
+the README text describes every kind of plan the folder may hold (one transition, keyframes,
+trajectories) next to the files it explains; split, the two would drift apart.
 """
 
 from __future__ import annotations
@@ -35,9 +37,11 @@ from cdeform_env.outputs.export.polynomials import (
     FloatArray,
     PolyTrajectory,
     copy_trajectory_plan,
+    fit_keyframed_plan,
     fit_plan,
     is_affine_in_beta,
 )
+from cdeform_env.planner.keyframes import KeyframedPlan
 from cdeform_env.planner.plan import DeformationPlan
 from cdeform_env.planner.safety import closest_pairs
 from cdeform_env.planner.scenario import Plan, Scenario
@@ -211,6 +215,20 @@ def _readme(
             f"shear angles {_round(plan.final_angles)} rad; minimum-jerk beta(tau) over "
             f"T = {T:g} s."
         )
+        if isinstance(plan, KeyframedPlan):
+            frames = "; ".join(
+                f"keyframe {k}: strains {_round(np.sort(seg.final_strains)[::-1])}, rotation "
+                f"{_round(seg.rotation)} rad, d = {_round(seg.translation)} m, reached at "
+                f"t = {reached:g} s, held {hold_end - reached:g} s"
+                for k, (seg, (_, reached, hold_end)) in enumerate(
+                    zip(plan.segments, plan.keyframe_times(), strict=True)
+                )
+            )
+            what_plan = (
+                f"- The plan: {len(plan.segments)} keyframes, each reached from the previous "
+                f"along the minimum-jerk beta (at rest at every keyframe), centre c = "
+                f"{_round(plan.center)} m, T = {T:g} s in all: {frames}."
+            )
         margins = (
             f"- Safety margins of the plan: tracking bound delta = {scenario.delta:g} m and drone "
             f"radius r = {scenario.radius:g} m (initial p_min = {scenario.safety().p_min:.3f} m, "
@@ -227,6 +245,19 @@ def _readme(
             f"The piece count grows until the deviation is below {max_error * 1e3:g} mm "
             f"(at most {FIRMWARE_MAX_PIECES} pieces: the firmware's memory)."
         )
+        if isinstance(plan, KeyframedPlan):
+            fit = (
+                "Keyframes: each segment is exported on its own as below (it starts and ends "
+                "at rest), and each hold is one constant piece. " + fit
+            )
+        if scenario.obstacles:
+            rep = scenario.clearance()
+            margins += (
+                f" Obstacles ({', '.join(scenario.obstacle_names)}) are not in these files: "
+                "build them where the scenario puts them (listed in export.json); "
+                f"the plan keeps every reference >= {rep.lower_bound:.3f} m from them "
+                f"(certified; delta + r = {rep.required:.3f} m)."
+            )
     lines = [
         f"# {scenario.name}: continuum deformation for {len(trajs)} Crazyflies ({flavor})",
         "",
@@ -347,7 +378,14 @@ def export_scenario(
     out_dir = Path(out_dir)
     _check_out_dir(out_dir)
     plan = scenario.plan()
-    if isinstance(plan, DeformationPlan):
+    if isinstance(plan, KeyframedPlan):
+        trajs = fit_keyframed_plan(
+            plan, max_error=max_error, max_pieces=max_pieces, agents=scenario.agents
+        )
+        exact = all(is_affine_in_beta(s) for s in plan.segments) and all(
+            t.n_pieces == len(plan.segments) + sum(h > 0 for h in plan.holds) for t in trajs
+        )
+    elif isinstance(plan, DeformationPlan):
         trajs = fit_plan(plan, max_error=max_error, max_pieces=max_pieces, agents=scenario.agents)
         exact = all(t.n_pieces == 1 for t in trajs) and is_affine_in_beta(plan)
     else:
@@ -392,6 +430,11 @@ def export_scenario(
             kind="trajectories" if scenario.is_trajectory else "deformation",
         )
         manifest = {**result.to_dict(), "scenario": scenario.name}
+        if scenario.obstacles:  # for the people who build the walls (not flown by `fly DIR`)
+            manifest["obstacles"] = [
+                {"name": name, **o.model_dump(exclude_none=True, exclude={"name"})}
+                for name, o in zip(scenario.obstacle_names, scenario.obstacles, strict=True)
+            ]
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
         _move_into_place(tmp, out_dir)
     return result
