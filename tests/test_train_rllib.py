@@ -123,3 +123,28 @@ def test_export_flies_as_ppo_and_the_leaderboard_ranks_it(run, tmp_path, monkeyp
     rms = ranked["rllib_follower:Follower"]["per_entry"]["2d-short"]["rms_tracking_error"]
     assert np.isfinite(rms)
     sys.modules.pop("rllib_follower", None)
+
+
+def test_rllib_trains_with_env_runners_on_a_two_node_cluster(tmp_path):
+    """--address: the env-runner actors live on a real cluster (1 CPU per node, one each)."""
+    import ray
+
+    import train.rllib
+    from tests.ray_cluster import LocalCluster
+
+    cluster = LocalCluster()
+    try:
+        cluster.start_head(num_cpus=1)
+        cluster.add_node(num_cpus=1)
+        cluster.wait_nodes(2)
+        argv = ["--address", cluster.address, "--num-env-runners", "2", "--iterations", "1"]
+        argv += ["--team-sizes", "2,3", "--max-duration", "4", "--train-batch", "200"]
+        argv += ["--minibatch", "100", "--num-epochs", "1", "--out", str(tmp_path / "run")]
+        assert train.rllib.main(argv) == 0
+        assert not ray.is_initialized()  # disconnected from the cluster afterwards
+    finally:
+        cluster.stop()
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["timesteps"] >= 200 * 2 and (tmp_path / "run" / "best.npz").is_file()
+    meta = NumpyPolicy.load(tmp_path / "run" / "best.npz").meta
+    assert meta["num_env_runners"] == 2 and f"--address {cluster.address}" in meta["command"]
