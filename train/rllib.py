@@ -51,6 +51,7 @@ FEATURE_SCALES = {
     "last_action": 0.5,
 }
 OBS_CLIP = 10.0
+OBS_EPS = 1e-12
 SCALE = np.concatenate([np.full(size, FEATURE_SCALES[name]) for name, size in FEATURES])
 
 
@@ -199,7 +200,8 @@ def module_arrays(module: Any) -> dict[str, np.ndarray]:
     act_dim = module.action_space.shape[0]
     arrays["w_out"] = head[0].weight.detach().cpu().numpy()[:act_dim]
     arrays["b_out"] = head[0].bias.detach().cpu().numpy()[:act_dim]
-    # the numpy policy computes clip((f - mean) / sqrt(var + eps)): exactly f / SCALE clipped
+    # the numpy policy computes clip((f - mean) / sqrt(var + eps)): f / SCALE clipped, to a
+    # relative 2e-10 (the loader wants eps > 0; 1e-12 beside the smallest var, 0.05^2)
     arrays["obs_mean"] = np.zeros(FEATURE_DIM)
     arrays["obs_var"] = SCALE**2
     return arrays
@@ -213,7 +215,7 @@ def export_module(module: Any, path: Path, meta: dict[str, Any]) -> Path:
         **meta,
         "activation": "tanh",
         "obs_clip": OBS_CLIP,
-        "obs_eps": 0.0,
+        "obs_eps": OBS_EPS,
         "action_type": "velocity",
         "trainer": "rllib",
     }
