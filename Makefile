@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e ".[train,test,clients]"
+	$(BIN)/python -m pip install -q -e ".[train,test,ray,clients]"
 	touch $(STAMP)
 
 install: $(STAMP)

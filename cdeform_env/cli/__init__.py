@@ -49,17 +49,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `cdeform` console script.
-
-    ``cdeform train ARGS`` hands ARGS to the trainer untouched (its own parser reads them, its
-    ``--help`` included); a leading ``--`` is dropped.
-    """
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """Entry point of the `cdeform` console script."""
     try:
-        if argv and argv[0] == "train":
-            rest = argv[1:]
-            return commands.run_trainer(rest[1:] if rest[:1] == ["--"] else rest)
-        args = build_parser().parse_args(argv)
+        args, extra = build_parser().parse_known_args(argv)
+        if getattr(args, "passes_extra_args", False):
+            args.extra_args = extra  # `cdeform train`: the trainer's own flags
+        elif extra:
+            raise UsageError(f"unrecognized arguments: {' '.join(extra)}")
         return int(args.func(args) or 0)
     except CdeformError as exc:
         sys.stderr.write(f"cdeform: error: {_one_line(str(exc))}\n")

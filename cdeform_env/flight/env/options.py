@@ -28,6 +28,7 @@ __all__ = [
     "ENDED_AGENTS",
     "ONBOARD_CONTROLLERS",
     "POSITIONING_KINDS",
+    "PHYSICS_BACKENDS",
     "PROFILES",
     "REFERENCE_MODES",
     "RENDER_MODES",
@@ -37,6 +38,8 @@ __all__ = [
 REFERENCE_MODES = ("global", "leaders")
 #: What happens to an agent whose episode ended (EnvOptions.ended_agents).
 ENDED_AGENTS = ("freeze", "remove", "end_team")
+#: Physics backends: PyBullet (the reference) or the numpy batched integrator (physics/batched.py).
+PHYSICS_BACKENDS = ("pybullet", "batched")
 RENDER_MODES = ("rgb_array", "human")
 #: Tilt beyond which a drone counts as crashed (rad). ASSUMPTION: a Crazyflie's firmware
 #: declares itself tumbled at roughly this tilt; recovering from more is unrealistic.
@@ -50,6 +53,8 @@ MAX_RENDER_SIDE = 4096
 #: Highest physics rate (Hz) and most neighbours per observation: bounds on the work per step.
 MAX_PHYSICS_HZ = 20_000
 MAX_NEIGHBORS = 1024
+#: Largest max_cycles (control steps): 10 million, 55 h at 50 Hz.
+MAX_CYCLES = 10_000_000
 
 #: The values each profile gives the options left unset (None). ``crazyflie``: the paper's
 #: hardware as it flies (Crazyflie 2.1 + Loco deck, motor lag, drag, ground effect, downwash,
@@ -137,6 +142,9 @@ class EnvOptions:
       control steps after which every agent is truncated (PettingZoo's MPE/SISL/butterfly
       option; longer than the scenario holds its final shape). Settable later as
       ``env.max_cycles``.
+    - ``physics`` [``"pybullet"``]: the physics backend, ``pybullet`` (the reference) or
+      ``batched`` (the same dynamics integrated in numpy, flight/physics/batched.py: no
+      rendering; what the vector env of many teams uses).
     """
 
     profile: str = "crazyflie"
@@ -162,6 +170,7 @@ class EnvOptions:
     max_tilt: float = DEFAULT_MAX_TILT
     ended_agents: str = "freeze"
     max_cycles: int | None = None
+    physics: str = "pybullet"
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -176,10 +185,15 @@ class EnvOptions:
         _choice("reference", self.reference, REFERENCE_MODES)
         _choice("ended_agents", self.ended_agents, ENDED_AGENTS)
         if self.max_cycles is not None:
-            s(self, "max_cycles", _int("max_cycles", self.max_cycles, 1))
+            s(self, "max_cycles", _int("max_cycles", self.max_cycles, 1, MAX_CYCLES))
         _choice("positioning", self.positioning, POSITIONING_KINDS)
+        _choice("physics", self.physics, PHYSICS_BACKENDS)
         if self.render_mode is not None:
             _choice("render_mode", self.render_mode, (None, *RENDER_MODES))
+            if self.physics == "batched":
+                raise OptionError(
+                    "render_mode", self.render_mode, "None with physics='batched' (no renderer)"
+                )
         s(self, "physics_hz", _int("physics_hz", self.physics_hz, 1, MAX_PHYSICS_HZ))
         s(self, "control_hz", _int("control_hz", self.control_hz, 1, MAX_PHYSICS_HZ))
         if self.physics_hz % self.control_hz:
