@@ -11,6 +11,7 @@ import cdeform_env
 from cdeform_env import load_scenario
 from cdeform_env.common.errors import OptionError, ValidationError
 from cdeform_env.flight.drone_models import get_drone_model
+from cdeform_env.flight.env.events import EVENT_KINDS
 from cdeform_env.flight.env.vector import BatchedVectorEnv, team_knn, team_nearest
 from cdeform_env.flight.physics import aero
 from cdeform_env.flight.physics.batched import BatchedWorld, team_downwash
@@ -58,14 +59,20 @@ def test_batched_backend_flies_like_pybullet(scenario, follower: str) -> None:
 
 
 def _first_events(physics: str, actions_of, options: dict, steps: int = 100) -> dict:
-    env = cdeform_env.make_env(PAIR, physics=physics, **options)
+    # ended drones leave env.agents; infos carry event codes, read back as names here
+    env = cdeform_env.make_env(PAIR, physics=physics, ended_agents="remove", **options)
     env.reset(seed=0)
     seen: dict[str, tuple] = {}
     for _ in range(steps):
         _, _, term, _, infos = env.step({a: actions_of(env, a) for a in env.agents})
         for a in term:
             if term[a]:
-                seen[a] = (infos[a]["event"], infos[a]["other"], round(env.t, 2))
+                other = infos[a]["other"]
+                seen[a] = (
+                    EVENT_KINDS[infos[a]["event"] - 1],
+                    env.possible_agents[other] if other >= 0 else None,
+                    round(env.t, 2),
+                )
         if not env.agents or len(seen) >= 2:
             break
     env.close()
@@ -267,12 +274,16 @@ def test_obstacle_contacts_and_events_on_both_backends() -> None:
 
     got = {}
     for physics in ("pybullet", "batched"):
-        env = cdeform_env.make_env(scen, physics=physics)
+        env = cdeform_env.make_env(scen, physics=physics, ended_agents="remove")
         env.reset(seed=0)
         for _ in range(150):
             _, _, term, _, infos = env.step({a: into_the_wall(env, a) for a in env.agents})
             if term.get("cf1"):
-                got[physics] = (infos["cf1"]["event"], infos["cf1"]["other"], env.t)
+                got[physics] = (
+                    EVENT_KINDS[infos["cf1"]["event"] - 1],
+                    scen.obstacle_names[infos["cf1"]["other"]],
+                    env.t,
+                )
                 break
         env.close()
     assert got["batched"][:2] == got["pybullet"][:2] == ("obstacle", "wall")
