@@ -1,8 +1,9 @@
 """Follower controllers: `agents.make(name, env, **kw)`.
 
 Built-in names: `pid` and `mellinger` (the reference sent as a setpoint to the Crazyflie's
-onboard firmware PID or Mellinger controller, as Crazyswarm flies it), `ppo` (the shipped
-learned follower). Third parties plug in as `module:Class`
+onboard firmware PID or Mellinger controller, as Crazyswarm flies it), `ppo` (the first shipped
+learned follower), `deepset` (a learned residual on the Mellinger setpoint that sees its
+neighbours). Third parties plug in as `module:Class`
 or through the entry-point group `cdeform_env.controllers`. A controller class may define
 `default_action_type`, which `cdeform fly` uses when no --action-type is given. A name that
 cannot be resolved, or a controller that cannot fly an env, raises
@@ -22,6 +23,7 @@ BUILTIN = {
     "pid": "agents.onboard:FirmwarePID",
     "mellinger": "agents.onboard:Mellinger",
     "ppo": "agents.ppo:PPOFollower",
+    "deepset": "agents.deepset:DeepSetFollower",
 }
 ENTRY_POINT_GROUP = "cdeform_env.controllers"
 

@@ -1,0 +1,343 @@
+"""Train the `deepset` follower: SB3 PPO with a deep-set feature extractor, exported to numpy.
+
+    python -m train.deepset --timesteps 3000000 --out runs/deepset --ship
+    python -m train.deepset --timesteps 4000 --team-sizes 4 --eval-every 2000 --out /tmp/ds
+
+One policy is shared by every drone. Its extractor applies one small network (phi) to each of
+the k neighbour rows, sums the results over the rows that hold a neighbour, and concatenates the
+sum with the drone's own features (agents.deepset_features); actor and critic MLPs follow. The
+env copies (train/deepset_env.py) are SuperSuit Markov vector envs, concatenated for SB3; rewards
+are normalised (VecNormalize), observations are not (the features carry fixed scales, which also
+keeps the neighbour rows interchangeable). Every --eval-every steps the policy is exported and
+flown on EVAL_SCENARIOS and the best by the leaderboard's one-controller key is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.deepset_features import NEIGHBOR_DIM, OWN_DIM, flat_dim
+from cdeform_env.common.atomic import atomic_copy, atomic_write_text
+from train.curve import plot_training_curve
+from train.ppo import git_revision
+
+EVAL_KEYS = ("failed_entries", "geomean_rms_tracking_error")
+#: name -> (scenario, overrides, env options): a fast paper-3d, a downwash lattice, unit spread.
+EVAL_SCENARIOS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
+    "paper-3d-fast": ("paper-3d", {"duration": 8.0, "hold": 2.0}, {}),
+    "grid-27-aggressive": ("grid-27", {"duration": 6.0}, {}),
+    "paper-3d-randomized": ("paper-3d", {"duration": 12.0, "hold": 2.0}, {"randomize": 0.1}),
+}
+PHI_SIZES = (32, 16)
+
+
+def make_extractor_class() -> type:
+    """The torch deep-set features extractor (built lazily: torch is a training-only import)."""
+    import torch
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+    from torch import nn
+
+    class DeepSetExtractor(BaseFeaturesExtractor):
+        """[own, sum over neighbours of mask * phi(row)]; phi = two tanh layers."""
+
+        def __init__(self, observation_space: Any, k: int) -> None:
+            super().__init__(observation_space, OWN_DIM + PHI_SIZES[-1])
+            self.k = int(k)
+            self.phi = nn.Sequential(
+                nn.Linear(NEIGHBOR_DIM, PHI_SIZES[0]),
+                nn.Tanh(),
+                nn.Linear(PHI_SIZES[0], PHI_SIZES[1]),
+                nn.Tanh(),
+            )
+
+        def forward(self, obs: torch.Tensor) -> torch.Tensor:
+            own = obs[:, :OWN_DIM]
+            rows = obs[:, OWN_DIM : OWN_DIM + self.k * NEIGHBOR_DIM].reshape(
+                -1, self.k, NEIGHBOR_DIM
+            )
+            mask = obs[:, OWN_DIM + self.k * NEIGHBOR_DIM :]
+            pooled = (self.phi(rows) * mask.unsqueeze(-1)).sum(dim=1)
+            return torch.cat([own, pooled], dim=1)
+
+    return DeepSetExtractor
+
+
+def build_vec_env(team_sizes: Sequence[int], seed: int) -> Any:
+    """SuperSuit/SB3 vector env: one DeepSetTrainEnv team per size (one sub-env per drone)."""
+    from supersuit.vector import ConcatVecEnv, MarkovVectorEnv
+    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
+
+    from train.deepset_env import DeepSetTrainEnv
+
+    def make(i: int) -> Any:
+        def fn() -> Any:
+            env = DeepSetTrainEnv(team_sizes[i], seed=seed * 1000 + i)
+            return MarkovVectorEnv(env, black_death=False)  # team episodes end on a crash
+
+        return fn
+
+    first = DeepSetTrainEnv(team_sizes[0])
+    venv = ConcatVecEnv(
+        [make(i) for i in range(len(team_sizes))],
+        first.observation_space("cf1"),
+        first.action_space("cf1"),
+    )
+    return SB3VecEnvWrapper(venv)
+
+
+def export_policy(model: Any, path: Path, meta: dict[str, Any]) -> Path:
+    """Write the SB3 policy's deterministic actor (phi, MLP, action head) as a numpy file."""
+    from agents.deepset import save_policy
+
+    state = {k: v.detach().cpu().numpy() for k, v in model.policy.state_dict().items()}
+    arrays: dict[str, np.ndarray] = {}
+    for j in range(2):
+        arrays[f"phi_w{j}"] = state[f"features_extractor.phi.{2 * j}.weight"]
+        arrays[f"phi_b{j}"] = state[f"features_extractor.phi.{2 * j}.bias"]
+    k = 0
+    while f"mlp_extractor.policy_net.{2 * k}.weight" in state:
+        arrays[f"w{k}"] = state[f"mlp_extractor.policy_net.{2 * k}.weight"]
+        arrays[f"b{k}"] = state[f"mlp_extractor.policy_net.{2 * k}.bias"]
+        k += 1
+    arrays["w_out"], arrays["b_out"] = state["action_net.weight"], state["action_net.bias"]
+    return save_policy(path, arrays, {**meta, "action_type": "setpoint", "onboard": "mellinger"})
+
+
+def evaluate_policy_file(path: Path, seed: int = 0) -> dict[str, Any]:
+    """Fly EVAL_SCENARIOS with a policy file: scorecards and the leaderboard's one-controller key."""
+    from cdeform_env.flight.scorecard import scorecard
+    from cdeform_env.leaderboard.ranking import score_key, summarize
+    from cdeform_env.planner.scenario import load_scenario
+    from cdeform_env.runs import fly_scenario
+
+    results: dict[str, Any] = {}
+    for name, (spec, overrides, env_opts) in EVAL_SCENARIOS.items():
+        rec = fly_scenario(
+            load_scenario(spec, **overrides),
+            "deepset",
+            seed=seed,
+            env_options=env_opts,
+            controller_kwargs={"policy_path": path},
+        )
+        results[name] = scorecard(rec)
+    summary = summarize(results)
+    failed_entries, geomean = score_key(summary)
+    return {
+        "scenarios": results,
+        "failed_entries": failed_entries,
+        "failed": summary["failed"],
+        "geomean_rms_tracking_error": summary["geomean_rms_tracking_error"],
+        "key": [failed_entries, geomean],
+    }
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """Command-line options of the deep-set trainer."""
+    p = argparse.ArgumentParser(prog="python -m train.deepset", description=__doc__.splitlines()[0])
+    p.add_argument("--timesteps", type=int, default=3_000_000, help="agent-steps to train")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--team-sizes",
+        default="8,27,6,16",
+        help="drones per env copy (one copy per size; lattice sizes 8, 12, 16, 27)",
+    )
+    p.add_argument("--eval-every", type=int, default=250_000)
+    p.add_argument("--n-steps", type=int, default=128, help="PPO rollout length per sub-env")
+    p.add_argument("--batch-size", type=int, default=None, help="default: a quarter rollout")
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--n-epochs", type=int, default=8)
+    p.add_argument("--log-std-init", type=float, default=-2.0, help="initial exploration log std")
+    p.add_argument("--max-wall", type=float, default=3600.0, help="stop after this many seconds")
+    p.add_argument("--out", default="runs/deepset")
+    p.add_argument("--ship", action="store_true", help="install the best policy in agents/")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    if args.timesteps <= 0 or args.eval_every <= 0 or args.max_wall <= 0:
+        p.error("--timesteps, --eval-every and --max-wall must be positive")
+    try:
+        args.team_sizes = [int(x) for x in args.team_sizes.split(",")]
+    except ValueError:
+        p.error(f"--team-sizes: got {args.team_sizes!r}, expected comma-separated integers")
+    if not all(2 <= n <= 64 for n in args.team_sizes):
+        p.error(f"--team-sizes: got {args.team_sizes}, expected sizes in 2..64")
+    return args
+
+
+def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    """PPO with periodic scorecard evaluation; returns the summary written to summary.json."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from train.deepset_env import K_NEIGHBORS
+
+    torch.set_num_threads(1)  # small nets on 2 cores (reference §4)
+    set_random_seed(args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    venv = VecMonitor(build_vec_env(args.team_sizes, args.seed))
+    gamma = 0.98
+    venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=gamma)
+    venv.seed = lambda seed=None: [seed]  # SuperSuit's wrapper has none (reference §4)
+    batch = args.batch_size or max(64, args.n_steps * venv.num_envs // 4)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=args.n_steps,
+        batch_size=batch,
+        n_epochs=args.n_epochs,
+        learning_rate=args.lr,
+        gamma=gamma,
+        gae_lambda=0.95,
+        clip_range=0.2,
+        ent_coef=0.0,
+        max_grad_norm=0.5,
+        device="cpu",
+        policy_kwargs={
+            "features_extractor_class": make_extractor_class(),
+            "features_extractor_kwargs": {"k": K_NEIGHBORS},
+            "net_arch": [64, 64],
+            "log_std_init": args.log_std_init,
+        },
+        verbose=0,
+    )
+    command = "python -m train.deepset " + " ".join(shlex.quote(a) for a in argv)
+    base_meta = {
+        "command": command,
+        "seed": args.seed,
+        "git_revision": git_revision(),
+        "team_sizes": args.team_sizes,
+        "k_neighbors_trained": K_NEIGHBORS,
+        "sb3": __import__("stable_baselines3").__version__,
+    }
+    history: list[dict[str, Any]] = []
+    best: dict[str, Any] = {}
+    start = time.time()
+
+    class EvalCallback(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next_eval = 0  # evaluate the initial (near-zero residual) policy too
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += args.eval_every
+                self.evaluate()
+            return time.time() - start < args.max_wall
+
+        def evaluate(self) -> None:
+            meta = {
+                **base_meta,
+                "timesteps": int(self.num_timesteps),
+                "wall_time_s": round(time.time() - start, 1),
+            }
+            cand = export_policy(self.model, out / "last.npz", meta)
+            result = evaluate_policy_file(cand, seed=args.seed)
+            buf = self.model.ep_info_buffer
+            per_step = (
+                float(np.sum([e["r"] for e in buf]) / np.sum([e["l"] for e in buf]))
+                if buf
+                else None
+            )
+            history.append(
+                {
+                    "timesteps": int(self.num_timesteps),
+                    "wall_time_s": meta["wall_time_s"],
+                    "load_1min": os.getloadavg()[0],
+                    "ep_rew_per_step": per_step,
+                    "eval": result,
+                }
+            )
+            if not best or result["key"] < best["key"]:
+                best.clear()
+                best.update(result, timesteps=int(self.num_timesteps))
+                export_policy(
+                    self.model,
+                    out / "best.npz",
+                    {**meta, "eval": {k: result[k] for k in EVAL_KEYS}},
+                )
+            atomic_write_text(out / "history.json", json.dumps(history, indent=1))
+            per = " ".join(
+                f"{n} {100 * s['rms_tracking_error']:.2f}" for n, s in result["scenarios"].items()
+            )
+            print(
+                f"[eval] {self.num_timesteps} steps, {meta['wall_time_s']:.0f} s, load "
+                f"{os.getloadavg()[0]:.1f}: rms cm {per}; failed {result['failed'] or '-'}",
+                flush=True,
+            )
+
+    callback = EvalCallback()
+    model.learn(
+        total_timesteps=args.timesteps, callback=callback, progress_bar=not args.no_progress
+    )
+    if not history or history[-1]["timesteps"] != model.num_timesteps:
+        callback.evaluate()
+    model.save(out / "model.zip")
+    del venv.seed  # the stand-in above does not pickle
+    venv.save(str(out / "vecnormalize.pkl"))
+    venv.close()
+    wall = time.time() - start
+    plot_training_curve(history, out / "training_curve.png", EVAL_SCENARIOS, best.get("timesteps"))
+    summary = {
+        "command": command,
+        "wall_time_s": round(wall, 1),
+        "timesteps": int(model.num_timesteps),
+        "load_1min_at_end": os.getloadavg()[0],
+        "best": {k: best[k] for k in ("timesteps", *EVAL_KEYS)},
+        "best_policy": str(out / "best.npz"),
+        "training_curve": str(out / "training_curve.png"),
+    }
+    if args.ship:
+        summary["shipped"] = str(ship_policy(out, summary))
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
+    return summary
+
+
+def ship_policy(out: Path, summary: dict[str, Any]) -> Path:
+    """Install the run's kept policy as agents' deepset checkpoint, with the run's record."""
+    import torch
+
+    from agents.deepset import CHECKPOINT, save_policy
+
+    with np.load(out / "best.npz") as data:
+        arrays = {k: data[k] for k in data.files if k != "meta_json"}
+        meta = json.loads(str(data["meta_json"]))
+    meta.pop("format", None)
+    meta["selected_at_timesteps"] = meta.pop("timesteps")
+    meta["selected_at_wall_time_s"] = meta.pop("wall_time_s")
+    meta.update(
+        timesteps=summary["timesteps"],
+        wall_time_s=summary["wall_time_s"],
+        machine=f"{os.cpu_count()}-core CPU, torch {torch.__version__}, 1 torch thread",
+        selection="best periodic scorecard on train.deepset EVAL_SCENARIOS "
+        "(failed scenarios, then geometric-mean rms: leaderboard.ranking.score_key)",
+    )
+    path = save_policy(CHECKPOINT, arrays, meta)
+    atomic_copy(out / "training_curve.png", CHECKPOINT.with_name("deepset_training_curve.png"))
+    atomic_copy(out / "history.json", CHECKPOINT.with_name("deepset_training_history.json"))
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `python -m train.deepset`."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    summary = train(parse_args(argv), argv)
+    print(json.dumps(summary, indent=2))
+    print(f"flat features per drone: {flat_dim(3)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
