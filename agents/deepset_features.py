@@ -57,10 +57,16 @@ OWN_FEATURES: tuple[tuple[str, int, float], ...] = (
     ("last_residual", ACTION_DIM, 1.0),
 )
 OWN_DIM = sum(size for _, size, _ in OWN_FEATURES)
-#: Per neighbour: relative position (3), relative velocity (3), horizontal distance (1).
-NEIGHBOR_DIM = 7
+#: Per neighbour: relative position (3), relative velocity (3), horizontal distance (1) and the
+#: wake features (4, see :func:`neighbor_rows`).
+NEIGHBOR_DIM = 11
 _REL_POS_SCALE = np.array([0.25, 0.25, 0.5])
 _REL_VEL_SCALE = 0.5
+#: Wake shape of the wake features: a Gaussian of this horizontal width (m), as the downwash model
+#: (gym-pybullet-drones' fit, widened to the 0.12 m xy radius of the downwash ellipsoid used in
+#: multi-Crazyflie planning, reference.md section 3) and a 1/dz^2 strength, 1 within WAKE_DZ (m).
+WAKE_WIDTH = 0.12
+WAKE_DZ = 0.5
 
 
 def flat_dim(k: int) -> int:
@@ -69,15 +75,30 @@ def flat_dim(k: int) -> int:
 
 
 def neighbor_rows(neighbors: NDArray[np.floating]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """(M, 6k) observation field -> rows (M, k, NEIGHBOR_DIM) and mask (M, k) (1 = a neighbour)."""
+    """(M, 6k) observation field -> rows (M, k, NEIGHBOR_DIM) and mask (M, k) (1 = a neighbour).
+
+    A row: relative position and velocity (scaled), horizontal distance, then the wake features:
+    w = exp(-0.5 (dxy / WAKE_WIDTH)^2) min(1, (WAKE_DZ / dz)^2) (how much one of the two flies
+    in the other's wake), w sign(dz) (the neighbour above: +, below: -) and w times the
+    horizontal unit vector towards the neighbour (the way out of the wake is the other way).
+    """
     m = neighbors.shape[0]
     rel = np.asarray(neighbors, dtype=np.float64).reshape(m, -1, 6)
     mask = np.any(rel != 0.0, axis=2)
+    dxy = np.hypot(rel[:, :, 0], rel[:, :, 1])
+    dz = rel[:, :, 2]
+    wake = np.exp(-0.5 * (dxy / WAKE_WIDTH) ** 2) * np.minimum(
+        1.0, (WAKE_DZ / np.maximum(np.abs(dz), 0.05)) ** 2
+    )
+    unit = rel[:, :, 0:2] / (dxy + 0.01)[:, :, None]
     rows = np.concatenate(
         [
             rel[:, :, 0:3] / _REL_POS_SCALE,
             rel[:, :, 3:6] / _REL_VEL_SCALE,
-            np.hypot(rel[:, :, 0], rel[:, :, 1])[:, :, None] / _REL_POS_SCALE[0],
+            dxy[:, :, None] / _REL_POS_SCALE[0],
+            wake[:, :, None],
+            (wake * np.sign(dz))[:, :, None],
+            wake[:, :, None] * unit,
         ],
         axis=2,
     )
