@@ -74,7 +74,9 @@ def flat_dim(k: int) -> int:
     return OWN_DIM + k * (NEIGHBOR_DIM + 1)
 
 
-def neighbor_rows(neighbors: NDArray[np.floating]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+def neighbor_rows(
+    neighbors: NDArray[np.floating],
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """(M, 6k) observation field -> rows (M, k, NEIGHBOR_DIM) and mask (M, k) (1 = a neighbour).
 
     A row: relative position and velocity (scaled), horizontal distance, then the wake features:
@@ -107,7 +109,8 @@ def neighbor_rows(neighbors: NDArray[np.floating]) -> tuple[NDArray[np.float32],
 
 
 def split_flat(flat: NDArray[np.floating], k: int) -> tuple[NDArray, NDArray, NDArray]:
-    """Flat features (M, flat_dim(k)) -> own (M, OWN_DIM), rows (M, k, NEIGHBOR_DIM), mask (M, k)."""
+    """Flat features (M, flat_dim(k)) -> own (M, OWN_DIM), rows (M, k, NEIGHBOR_DIM), mask
+    (M, k)."""
     own = flat[:, :OWN_DIM]
     rows = flat[:, OWN_DIM : OWN_DIM + k * NEIGHBOR_DIM].reshape(-1, k, NEIGHBOR_DIM)
     mask = flat[:, OWN_DIM + k * NEIGHBOR_DIM :]

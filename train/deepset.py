@@ -114,7 +114,8 @@ def export_policy(model: Any, path: Path, meta: dict[str, Any]) -> Path:
 
 
 def evaluate_policy_file(path: Path, seed: int = 0) -> dict[str, Any]:
-    """Fly EVAL_SCENARIOS with a policy file: scorecards and the leaderboard's one-controller key."""
+    """Fly EVAL_SCENARIOS with a policy file: scorecards and the leaderboard's one-controller
+    key."""
     from cdeform_env.flight.scorecard import scorecard
     from cdeform_env.leaderboard.ranking import score_key, summarize
     from cdeform_env.planner.scenario import load_scenario
