@@ -158,6 +158,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--n-epochs", type=int, default=8)
     p.add_argument("--log-std-init", type=float, default=-2.0, help="initial exploration log std")
+    p.add_argument(
+        "--sde",
+        action="store_true",
+        help="state-dependent exploration (gSDE): noise held over a rollout, so a sustained "
+        "correction (e.g. flying out of a wake) gets tried",
+    )
     p.add_argument("--max-wall", type=float, default=3600.0, help="stop after this many seconds")
     p.add_argument("--out", default="runs/deepset")
     p.add_argument("--ship", action="store_true", help="install the best policy in agents/")
@@ -205,6 +211,8 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         clip_range=0.2,
         ent_coef=0.0,
         max_grad_norm=0.5,
+        use_sde=args.sde,
+        sde_sample_freq=-1,
         device="cpu",
         policy_kwargs={
             "features_extractor_class": make_extractor_class(),
