@@ -11,7 +11,8 @@ delta. Two scenes: `paper-3d` at T = 8 s (no drone in another's wake) and `grid-
 The two oracle rows use the TRUE positions of every drone (what no follower sees) to bound what
 a residual on the setpoint could gain in the lattice: `oracle feed-forward` adds the exact
 downwash force of the model as acceleration feed-forward; `oracle dodge` offsets alternate
-layers of the lattice horizontally by +-6 cm per axis, out of each other's wake. This is the
+layers of the lattice (reference height in 0.45 m bins, odd or even) horizontally by +-6 cm
+per axis, out of each other's wake. This is the
 evidence the `deepset` follower's features and residual were designed from (docs/results.md).
 Writes bench/results/error_sources.json.
 """

@@ -16,6 +16,7 @@ def plot_training_curve(
     path: Path,
     scenarios: Iterable[str],
     best_timesteps: int | None = None,
+    title: str = "PPO follower training",
 ) -> Path:
     """Training curve: train reward per step and evaluation rms error (per scenario) vs steps."""
     import matplotlib
@@ -48,7 +49,7 @@ def plot_training_curve(
     ax2.set_yscale("log")
     ax2.grid(alpha=0.3)
     ax2.legend(fontsize=8)
-    fig.suptitle("PPO follower training")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -298,7 +298,13 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     venv.save(str(out / "vecnormalize.pkl"))
     venv.close()
     wall = time.time() - start
-    plot_training_curve(history, out / "training_curve.png", EVAL_SCENARIOS, best.get("timesteps"))
+    plot_training_curve(
+        history,
+        out / "training_curve.png",
+        EVAL_SCENARIOS,
+        best.get("timesteps"),
+        title="deepset follower training (PPO, residual on the Mellinger setpoint)",
+    )
     summary = {
         "command": command,
         "wall_time_s": round(wall, 1),
