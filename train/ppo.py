@@ -2,6 +2,7 @@
 
     python -m train.ppo --timesteps 2000000 --seed 0 --out runs/ppo
     python -m train.ppo --timesteps 20000 --n-copies 2 --out /tmp/ppo-smoke   # a smoke run
+    python -m train.ppo --backend batched --n-copies 64 --out runs/ppo-batched  # batched physics
 
 Each copy of RandomDeformationEnv (train/randomized.py) is one SuperSuit Markov vector env whose
 sub-envs are its drones (a crash ends the team episode); copies with different team sizes are
@@ -14,6 +15,9 @@ rule (cdeform_env.leaderboard.ranking) that applies to one controller: fewest fa
 scenarios (a collision or crash, or more than 5 % of samples outside delta), then the lowest
 geometric mean of the rms tracking errors (the leaderboard's geometric-mean ratio to the best,
 whose denominator is the same for every candidate flown on the same scenarios).
+
+``--backend batched`` trains on the batched physics backend instead (train/batched_vec.py: all
+teams in one numpy pass, no SuperSuit); evaluation flies on PyBullet either way.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import atomic_copy
 from train.curve import plot_training_curve
 
@@ -164,6 +169,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="comma-separated fixed scenarios instead of random deformations",
     )
     p.add_argument("--max-duration", type=float, default=20.0, help="longest random T (s)")
+    p.add_argument(
+        "--backend",
+        choices=("pybullet", "batched"),
+        default="pybullet",
+        help="training physics: PyBullet env copies via SuperSuit, or the batched vector env "
+        "(random deformations only)",
+    )
     p.add_argument("--eval-every", type=int, default=200_000)
     p.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per sub-env")
     p.add_argument(
@@ -212,7 +224,16 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     scenarios = args.scenarios.split(",") if args.scenarios else None
-    venv = build_vec_env(args.n_copies, args.team_sizes, args.seed, scenarios, args.max_duration)
+    if args.backend == "batched":
+        if scenarios:
+            raise SystemExit("--backend batched trains on random deformations: drop --scenarios")
+        from train.batched_vec import build_batched_vec_env
+
+        venv = build_batched_vec_env(args.n_copies, args.team_sizes, args.seed, args.max_duration)
+    else:
+        venv = build_vec_env(
+            args.n_copies, args.team_sizes, args.seed, scenarios, args.max_duration
+        )
     venv = VecMonitor(venv)
     gamma = 0.98
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=gamma)
@@ -242,6 +263,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         "git_revision": git_revision(),
         "team_sizes": args.team_sizes,
         "n_copies": args.n_copies,
+        "backend": args.backend,
         "scenarios": scenarios or "random deformations",
         "sb3": __import__("stable_baselines3").__version__,
     }
@@ -298,7 +320,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                         "eval": {k: result[k] for k in EVAL_KEYS},
                     },
                 )
-            (out / "history.json").write_text(json.dumps(history, indent=1))
+            (out / "history.json").write_text(strict_json.dumps(history, indent=1))
             gm = result["geomean_rms_tracking_error"]
             print(
                 f"[eval] {self.num_timesteps} steps, {meta['wall_time_s']:.0f} s: "
@@ -326,7 +348,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     }
     if args.ship:
         summary["shipped"] = str(ship_policy(out, summary))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.json").write_text(strict_json.dumps(summary, indent=2))
     return summary
 
 
@@ -365,7 +387,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parse_args(argv)
     summary = train(args, argv)
-    print(json.dumps(summary, indent=2))
+    print(strict_json.dumps(summary, indent=2))
     return 0
 
 

@@ -5,9 +5,10 @@ its crazyflies.yaml and cfN.csv files are flown exactly as they would be uploade
 (outputs.export.crazyswarm.load_export_folder).
 
 Controller names are resolved by ``cdeform_env.runs`` (fly) and checked here (leaderboard).
-`cdeform train` runs a trainer registered under the entry-point group
-``cdeform_env.trainers`` (``ppo = "train.ppo:main"`` in pyproject.toml): the library never
-imports ``train``.
+`cdeform train [--engine NAME]` runs a trainer registered under the entry-point group
+``cdeform_env.trainers`` (``ppo = "train.ppo:main"``, ``rllib = "train.rllib:main"`` in
+pyproject.toml): the library never imports ``train``. `cdeform leaderboard --ray [ADDRESS]` flies
+as Ray tasks (leaderboard/ray_backend.py).
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from cdeform_env.cli.options import add_env_options, env_options
+from cdeform_env.cli.options import add_env_options, check_output_dir, env_options
+from cdeform_env.common import strict_json
 from cdeform_env.common.errors import UsageError
 
 __all__ = ["cmd_export", "cmd_fly", "cmd_leaderboard", "cmd_train", "load_trainer", "register"]
@@ -36,7 +38,19 @@ def register(sub: Any) -> None:
         "folder (flies its CSVs as uploaded)",
     )
     fly.add_argument("--controller", default="pid", help="pid, mellinger, ppo or module:Class")
+    fly.add_argument(
+        "--policy",
+        default=None,
+        help="policy file (.npz) for a learned controller (ppo; default: the shipped one)",
+    )
     fly.add_argument("--seed", type=int, default=0)
+    fly.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        help="refuse an episode of more control steps than this (default: the recording limit, "
+        "cdeform_env.flight.rollout.MAX_RECORDED_AGENT_STEPS agent-steps)",
+    )
     fly.add_argument(
         "--out",
         default=None,
@@ -64,7 +78,26 @@ def register(sub: Any) -> None:
         "the learned one included)",
     )
     board.add_argument("--seeds", default=None, help="comma-separated seeds (default per suite)")
-    board.add_argument("--jobs", type=int, default=1)
+    board.add_argument("--jobs", type=int, default=1, help="worker processes (with --ray: CPUs)")
+    board.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="fly each flight as a Ray task (the [ray] extra): alone, on a new local Ray "
+        "instance; 'auto' or host:port, on a running cluster (docs/ray.md)",
+    )
+    board.add_argument(
+        "--ray-retries", type=int, default=3, help="retries of a failed flight task (default 3)"
+    )
+    board.add_argument(
+        "--ray-runtime-env",
+        default=None,
+        metavar="JSON",
+        help='Ray runtime_env for the workers, e.g. \'{"py_modules": ["cdeform_env", "agents"]}\' '
+        "to ship this checkout's code to a cluster",
+    )
     board.add_argument("--out", default="leaderboard")
     board.set_defaults(func=cmd_leaderboard)
 
@@ -76,11 +109,20 @@ def register(sub: Any) -> None:
     export.add_argument("--channel", type=int, default=80)
     export.set_defaults(func=cmd_export)
 
-    train = sub.add_parser("train", help="train a PPO follower (needs the [train] extra)")
-    train.add_argument(
-        "rest", nargs=argparse.REMAINDER, help="arguments of the trainer (python -m train.ppo)"
+    train = sub.add_parser(
+        "train",
+        help="train a PPO follower (needs the [train] extra; --engine rllib: the [ray] extra)",
+        description="Every argument but --engine goes to the trainer (python -m train.ppo "
+        "--help, python -m train.rllib --help).",
+        allow_abbrev=False,  # the trainer's own flags are never taken for abbreviations here
     )
-    train.set_defaults(func=cmd_train)
+    train.add_argument(
+        "--engine",
+        default=DEFAULT_TRAINER,
+        help="the trainer: ppo (SB3, python -m train.ppo) or rllib (RLlib, python -m "
+        "train.rllib, the [ray] extra); any name in the entry-point group cdeform_env.trainers",
+    )
+    train.set_defaults(func=cmd_train, passes_extra_args=True)
 
 
 def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
@@ -90,6 +132,13 @@ def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
 
     overrides = {k: getattr(args, k) for k in ("duration", "hold") if getattr(args, k) is not None}
     from cdeform_env.cli.plan import is_export_folder
+
+    check_seed(args.seed)
+    if args.max_steps is not None and args.max_steps < 1:
+        raise UsageError(f"--max-steps: got {args.max_steps}, expected an integer >= 1")
+    controller_kwargs = _policy_kwargs(args.controller, args.policy)
+    if args.out is not None:
+        check_output_dir(args.out)
 
     if is_export_folder(args.scenario):
         from cdeform_env.outputs.export.folder import load_export_folder
@@ -112,6 +161,8 @@ def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
     else:
         scenario = load_scenario(args.scenario, **overrides)
     out = Path(args.out or f"runs/{scenario.name}-{args.controller.replace(':', '_')}-s{args.seed}")
+    if args.out is None:
+        check_output_dir(str(out))
     result = fly_and_report(
         scenario,
         args.controller,
@@ -120,13 +171,39 @@ def cmd_fly(args: argparse.Namespace, options: dict[str, Any]) -> int:
         out_dir=out,
         gif=args.gif,
         progress=not args.json,
+        controller_kwargs=controller_kwargs,
+        max_steps=args.max_steps,
     )
     if args.json:
-        sys.stdout.write(json.dumps(result["metrics"], indent=2) + "\n")
+        sys.stdout.write(strict_json.dumps(result["metrics"], indent=2) + "\n")
     else:
         _print_scorecard(result["metrics"], scenario.name, args.controller)
         print(f"report: {result['files']['report']}")
     return 0
+
+
+def check_seed(seed: int, flag: str = "--seed") -> int:
+    """A seed numpy accepts: an integer in [0, 2**63)."""
+    if not 0 <= seed < 2**63:
+        raise UsageError(f"{flag}: got {seed}, expected an integer in [0, 2**63)")
+    return seed
+
+
+def _policy_kwargs(controller: str, policy: str | None) -> dict[str, Any]:
+    """controller_kwargs for --policy: only a controller taking a policy_path accepts one."""
+    if policy is None:
+        return {}
+    import inspect
+
+    import agents
+
+    cls = agents.resolve_controller(controller)
+    if "policy_path" not in inspect.signature(cls.__init__).parameters:
+        raise UsageError(
+            f"--policy: got {policy!r}, but controller {controller!r} takes no policy file "
+            "(use --controller ppo)"
+        )
+    return {"policy_path": policy}
 
 
 def _print_scorecard(metrics: dict[str, Any], scenario: str, controller: str) -> None:
@@ -151,9 +228,33 @@ def _seeds(text: str | None) -> list[int] | None:
     if not text:
         return None
     try:
-        return [int(x) for x in text.split(",") if x.strip()]
+        seeds = [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise UsageError(f"--seeds: got {text!r}, expected comma-separated integers") from None
+    for seed in seeds:
+        check_seed(seed, "--seeds")
+    return seeds
+
+
+def _runtime_env(text: str | None) -> dict[str, Any] | None:
+    """--ray-runtime-env parsed: a JSON object, or None."""
+    if text is None:
+        return None
+    try:
+        value = json.loads(text)
+    except ValueError:
+        value = None
+    if not isinstance(value, dict):
+        raise UsageError(f"--ray-runtime-env: got {text!r}, expected a JSON object")
+    return value
+
+
+def _require_ray() -> None:
+    """A one-line error when Ray (the [ray] extra) is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise UsageError("--ray: Ray is not installed; pip install -e '.[ray]' (docs/ray.md)")
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
@@ -162,6 +263,9 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
 
     if args.jobs < 1:
         raise UsageError(f"--jobs: got {args.jobs}, expected >= 1")
+    if args.ray_retries < 0:
+        raise UsageError(f"--ray-retries: got {args.ray_retries}, expected >= 0")
+    check_output_dir(args.out)
     import agents
 
     if args.controllers is None:
@@ -172,12 +276,21 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
             raise UsageError(f"--controllers: got {args.controllers!r}, expected at least one name")
     for name in controllers:
         agents.resolve_controller(name)  # fail fast on unknown names
+    ray_options: dict[str, Any] = {}
+    if args.ray is not None:
+        ray_options = {
+            "ray": args.ray,
+            "ray_retries": args.ray_retries,
+            "ray_runtime_env": _runtime_env(args.ray_runtime_env),
+        }
+        _require_ray()
     result = run_leaderboard(
         controllers,
         suite=args.suite,
         seeds=_seeds(args.seeds),
         jobs=args.jobs,
         out_dir=Path(args.out),
+        **ray_options,
     )
     from rich.console import Console
     from rich.table import Table
@@ -207,6 +320,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from cdeform_env.cli.plan import load_for_analysis
     from cdeform_env.outputs.export.crazyswarm import export_scenario
 
+    check_output_dir(args.out)
     scenario = load_for_analysis(args.scenario, allow_unsafe=False)
     result = export_scenario(
         scenario, Path(args.out), args.flavor, max_error=args.max_error, channel=args.channel
@@ -220,8 +334,8 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    """Run the registered trainer (`python -m train.ppo` for the default, ppo)."""
-    return int(load_trainer(DEFAULT_TRAINER)(args.rest) or 0)
+    """Run the registered trainer `--engine` with the other arguments (main passes them)."""
+    return int(load_trainer(args.engine)(list(args.extra_args)) or 0)
 
 
 def load_trainer(name: str) -> Any:

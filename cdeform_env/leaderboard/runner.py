@@ -1,16 +1,15 @@
 """Leaderboard engine: fly every (controller, suite entry, seed), cache the scorecards, rank.
 
 Suites are in suites.py, the cache (code version, keys, records) in cache.py, the ranking rule in
-ranking.py and the Markdown/HTML files in render.py; this module runs the flights (serially or
-in a process pool) and writes ``leaderboard.{json,md,html,png}`` (png: the chart of chart.py,
-also embedded in the html). Each flight also writes its report
-into ``out_dir/entries/<controller>/<entry>-s<seed>/``.
+ranking.py and the Markdown/HTML files in render.py; this module runs the flights (serially, in
+a process pool, or as Ray tasks through ray_backend.py) and writes
+``leaderboard.{json,md,html,png}`` (png: the chart of chart.py, also embedded in the html). Each
+flight also writes its report into ``out_dir/entries/<controller>/<entry>-s<seed>/``.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
-import json
 import multiprocessing
 import os
 import pickle
@@ -19,7 +18,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from cdeform_env.common.atomic import atomic_write_bytes, atomic_write_text
+from cdeform_env.common import strict_json
+from cdeform_env.common.atomic import atomic_write_bytes, atomic_write_text, remove_stale_temps
 from cdeform_env.common.errors import LeaderboardError, ValidationError
 from cdeform_env.flight.recording import to_jsonable
 from cdeform_env.leaderboard.cache import cache_key, code_version, read_cache, write_cache
@@ -27,6 +27,7 @@ from cdeform_env.leaderboard.chart import chart_png
 from cdeform_env.leaderboard.ranking import RULE, rank_controllers
 from cdeform_env.leaderboard.render import CHART_FILE, render_html, render_markdown
 from cdeform_env.leaderboard.suites import SuiteEntry, suite_entries
+from cdeform_env.leaderboard.workers import die_with_parent
 
 __all__ = ["DEFAULT_OUT_DIR", "FlyFn", "run_leaderboard"]
 
@@ -82,23 +83,34 @@ def run_leaderboard(
     out_dir: str | os.PathLike = DEFAULT_OUT_DIR,
     fly_fn: FlyFn | None = None,
     progress: bool = True,
+    ray: str | None = None,
+    ray_retries: int = 3,
+    ray_runtime_env: dict | None = None,
 ) -> dict[str, Any]:
     """Fly what is not cached, rank, and write leaderboard.{json,md,html,png} into out_dir.
 
     seeds overrides every entry's seeds. fly_fn defaults to cdeform_env.runs.fly_entry; with
-    jobs > 1 it must pickle (a module-level function). Returns the leaderboard.json content plus
-    "stats": {"flown", "cached"}.
+    jobs > 1 or ray it must pickle (a module-level function). ray: fly as Ray tasks on a new
+    local instance ("local", with `jobs` CPUs when jobs > 1) or an existing cluster ("auto",
+    "host:port"), each retried up to ray_retries times, with ray_runtime_env (ray_backend.py).
+    Returns the leaderboard.json content plus "stats": {"flown", "cached"} (with Ray also
+    "ray_nodes": flights flown per node id).
     """
     controllers = list(dict.fromkeys(controllers))
     if not controllers:
         raise ValidationError("controllers", controllers, "at least one controller")
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ValidationError("jobs", jobs, "an integer >= 1")
+    if ray is not None:
+        from cdeform_env.leaderboard.ray_backend import check_options
+
+        check_options(ray, ray_retries)
     entries = suite_entries(suite)
     seed_override = None if seeds is None else tuple(sorted({int(s) for s in seeds}))
     out_dir = Path(out_dir)
     cache_dir = out_dir / "cache"
     cache_dir.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(out_dir)  # what killed runs left (entries/*/.tmp-*, cache temp files)
     base_version = code_version()
     versions = {c: code_version(c, base=base_version) for c in controllers}
 
@@ -112,7 +124,7 @@ def run_leaderboard(
     results: dict[str, dict[str, Any]] = {}
     pending = []
     for task in tasks:
-        cached = read_cache(cache_dir / f"{task[3]}.json", task[3])
+        cached = read_cache(cache_dir / f"{task[3]}.json", task[3], versions[task[0]])
         if cached is None:
             pending.append(task)
         else:
@@ -126,8 +138,33 @@ def run_leaderboard(
         results[key] = metrics
 
     failures: list[str] = []
+    ray_nodes: dict[str, int] | None = None
     with _progress(len(pending), progress) as bar:
-        if jobs == 1 or len(pending) <= 1:
+        if ray is not None:
+            from cdeform_env.leaderboard import ray_backend
+
+            flights = [
+                ray_backend.RayFlight(
+                    label=f"{t[0]} / {t[1].name} / seed {t[2]}",
+                    args=(fly_fn, t[0], t[1], t[2]),
+                    rel_dir=_entry_dir(t[0], t[1], t[2]),
+                    controller=t[0],
+                    code_version=versions[t[0]],
+                )
+                for t in pending
+            ]
+            failures, ray_nodes = ray_backend.fly_on_ray(
+                flights,
+                _fly_task,
+                out_dir,
+                lambda i, metrics: store(pending[i], metrics),
+                bar,
+                address=ray,
+                max_retries=ray_retries,
+                num_cpus=jobs if jobs > 1 else None,
+                runtime_env=ray_runtime_env,
+            )
+        elif jobs == 1 or len(pending) <= 1:
             for task in pending:
                 controller, entry, seed, _ = task
                 bar.set_postfix_str(f"{controller} {entry.name} s{seed}", refresh=False)
@@ -155,7 +192,12 @@ def run_leaderboard(
                     ) from exc
             ctx = multiprocessing.get_context("spawn")
             workers = min(jobs, len(pending))
-            with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            with cf.ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=ctx,
+                initializer=die_with_parent,  # no orphans when this process is killed
+                initargs=(os.getpid(),),
+            ) as pool:
                 futures = {
                     pool.submit(
                         _fly_task,
@@ -205,8 +247,11 @@ def run_leaderboard(
         "ranking": rank_controllers(rows),
     }
     chart = chart_png(board)
-    atomic_write_text(out_dir / "leaderboard.json", json.dumps(board, indent=2) + "\n")
+    atomic_write_text(out_dir / "leaderboard.json", strict_json.dumps(board, indent=2) + "\n")
     atomic_write_bytes(out_dir / CHART_FILE, chart)
     atomic_write_text(out_dir / "leaderboard.md", render_markdown(board))
     atomic_write_text(out_dir / "leaderboard.html", render_html(board, chart))
-    return {**board, "stats": {"flown": len(pending), "cached": n_cached}}
+    stats: dict[str, Any] = {"flown": len(pending), "cached": n_cached}
+    if ray_nodes is not None:
+        stats["ray_nodes"] = ray_nodes  # flights per Ray node id
+    return {**board, "stats": stats}

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 import os
 import shutil
@@ -20,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import staging_dir
 from cdeform_env.flight.recording import Recording, to_jsonable
 from cdeform_env.flight.scorecard import METRICS, scorecard
@@ -55,6 +55,8 @@ EXTRA_CAPTIONS = {
     "(principal strains ε1 ≥ ε2 ≥ ε3; dots: the world x, y, z directions)",
     "strain_history.png": "Planned principal strains ε1 ≥ ε2 ≥ ε3 and shear-deformation angles "
     "φ, θ, ψ over time along the minimum-jerk β(τ)",
+    "passage.png": "Top and side views of the obstacles with the formation at t0 and at each "
+    "keyframe (discs r, dotted rings δ + r) and the certified closest approach",
     "formation.png": "Initial and final formation, the strain ellipsoid (the image of a sphere at "
     "the centroid) and the closest pairs",
     "flight.gif": "Animation of the flight: drones (dots), their references (rings), trails",
@@ -295,7 +297,7 @@ def write_flight_report(
         title = "Flight report" + (f": {' / '.join(bits)}" if bits else "")
     with staging_dir(out_dir) as tmp:
         metrics = scorecard(rec)
-        (tmp / REPORT_FILES["metrics"]).write_text(json.dumps(metrics, indent=2) + "\n")
+        (tmp / REPORT_FILES["metrics"]).write_text(strict_json.dumps(metrics, indent=2) + "\n")
         rec.save(tmp / REPORT_FILES["trajectory"])
         plots = {}
         for key, fn in (
