@@ -11,8 +11,7 @@ PPO policy (train/deepset.py) and the record of its training; inference needs no
 
 from __future__ import annotations
 
-import json
-import zipfile
+import re
 from pathlib import Path
 from typing import Any
 
@@ -31,12 +30,35 @@ from agents.deepset_features import (
     residual_setpoints,
     split_flat,
 )
+from agents.policy_file import MAX_HIDDEN, MAX_LAYERS, read_policy_npz
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import atomic_path
-from cdeform_env.common.errors import PolicyFileError
+from cdeform_env.common.errors import PolicyFileError, excerpt
 
 CHECKPOINT = Path(__file__).parent / "checkpoints" / "deepset_follower.npz"
 FORMAT = "cdeform-deepset-v1"
 _REQUIRED = ("phi_w0", "phi_b0", "phi_w1", "phi_b1", "w0", "b0", "w_out", "b_out")
+_MEMBER = re.compile(r"(phi_[wb][01]|w_out|b_out|[wb]\d{1,2})")
+
+
+def _expected_shapes(arrays: dict[str, NDArray[np.float64]]) -> dict[str, tuple[int, ...]]:
+    """The shape every member must have, from the widths the file declares (phi, MLP)."""
+    h0 = arrays["phi_w0"].shape[0] if arrays["phi_w0"].ndim == 2 else -1
+    pooled = arrays["phi_w1"].shape[0] if arrays["phi_w1"].ndim == 2 else -1
+    shapes: dict[str, tuple[int, ...]] = {
+        "phi_w0": (h0, NEIGHBOR_DIM),
+        "phi_b0": (h0,),
+        "phi_w1": (pooled, h0),
+        "phi_b1": (pooled,),
+    }
+    prev, k = OWN_DIM + pooled, 0
+    while f"w{k}" in arrays and k < MAX_LAYERS:
+        w = arrays[f"w{k}"]
+        width = w.shape[0] if w.ndim == 2 and 1 <= w.shape[0] <= MAX_HIDDEN else -1
+        shapes[f"w{k}"], shapes[f"b{k}"] = (width, prev), (width,)
+        prev, k = width, k + 1
+    shapes["w_out"], shapes["b_out"] = (ACTION_DIM, prev), (ACTION_DIM,)
+    return shapes
 
 
 def layout_meta() -> dict[str, Any]:
@@ -65,43 +87,51 @@ class DeepSetPolicy:
 
     @classmethod
     def load(cls, path: str | Path) -> DeepSetPolicy:
-        """Read and check a policy file; PolicyFileError names the file and the problem."""
+        """Read and check a policy file; PolicyFileError names the file and the field.
+
+        Only the policy's members are read (agents.policy_file: sizes and headers checked
+        before reading); every shape and value is checked here, so a bad file fails at load
+        time rather than at the first act().
+        """
         path = Path(path)
-        if not path.is_file():
-            raise PolicyFileError(
-                f"policy file {str(path)!r}: not found (train one with "
-                "`python -m train.deepset` or pass policy_path=...)"
-            )
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {
-                    k: np.asarray(data[k], dtype=np.float64) for k in data.files if k != "meta_json"
-                }
-                meta = json.loads(str(data["meta_json"]))
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-            raise PolicyFileError(
-                f"policy file {str(path)!r}: corrupt or not a cdeform policy "
-                f"({type(exc).__name__}: {exc})"
-            ) from None
+        arrays, meta = read_policy_npz(path, lambda name: _MEMBER.fullmatch(name) is not None)
         if meta.get("format") != FORMAT:
             raise PolicyFileError(
-                f"policy file {str(path)!r}: format {meta.get('format')!r}, expected {FORMAT!r}"
+                f"policy file {str(path)!r}: format {excerpt(meta.get('format'))}, expected "
+                f"{FORMAT!r}",
+                field="format",
             )
         for key, value in layout_meta().items():
             if meta.get(key) != value:
                 raise PolicyFileError(
-                    f"policy file {str(path)!r}: trained with {key} = {meta.get(key)!r}, this "
-                    f"version uses {value!r}: retrain it"
+                    f"policy file {str(path)!r}: trained with {key} = {excerpt(meta.get(key))}, "
+                    f"this version uses {value!r}: retrain it",
+                    field=key,
                 )
         missing = [k for k in _REQUIRED if k not in arrays]
         if missing:
-            raise PolicyFileError(f"policy file {str(path)!r}: missing arrays {missing}")
-        pooled = arrays["phi_w1"].shape[0]
-        if arrays["phi_w0"].shape[1] != NEIGHBOR_DIM or arrays["w0"].shape[1] != OWN_DIM + pooled:
             raise PolicyFileError(
-                f"policy file {str(path)!r}: input sizes {arrays['phi_w0'].shape[1]} / "
-                f"{arrays['w0'].shape[1]}, expected {NEIGHBOR_DIM} / {OWN_DIM + pooled}"
+                f"policy file {str(path)!r}: missing arrays {missing}", field=missing[0]
             )
+        shapes = _expected_shapes(arrays)
+        for name, arr in arrays.items():
+            if name not in shapes:
+                raise PolicyFileError(
+                    f"policy file {str(path)!r}: {name}: a layer after the last complete one",
+                    field=name,
+                )
+            if arr.shape != shapes[name]:
+                raise PolicyFileError(
+                    f"policy file {str(path)!r}: {name}: shape {arr.shape}, expected "
+                    f"{shapes[name]} (neighbour rows of {NEIGHBOR_DIM}, own features of "
+                    f"{OWN_DIM}, {ACTION_DIM} residual components)",
+                    field=name,
+                )
+            if not np.isfinite(arr).all():
+                raise PolicyFileError(
+                    f"policy file {str(path)!r}: {name}: non-finite values (NaN or inf)",
+                    field=name,
+                )
         return cls(arrays, meta)
 
     def pooled(self, rows: NDArray[np.floating], mask: NDArray[np.floating]) -> FloatArray:
@@ -130,7 +160,7 @@ def save_policy(
     with atomic_path(path, ".npz") as tmp:  # numpy would append .npz to any other suffix
         np.savez_compressed(
             tmp,
-            meta_json=np.array(json.dumps(meta)),
+            meta_json=np.array(strict_json.dumps(meta)),
             **{k: np.asarray(v, dtype=np.float32) for k, v in arrays.items()},
         )
     return path
