@@ -131,7 +131,7 @@ def test_zero_residual_is_exactly_mellinger(tmp_path):
 
 
 def test_shipped_follower_flies_paper_3d_with_defaults():
-    """`agents.make("deepset", make_env("paper-3d"))`: setpoints, no collision, within 1.5 cm."""
+    """`agents.make("deepset", make_env("paper-3d"))`: setpoints, no collision, within 1.2 cm."""
     env = make_env(load_scenario("paper-3d", duration=6.0, hold=1.0))
     follower = agents.make("deepset", env)
     assert env.onboard_controller == "mellinger"
@@ -140,8 +140,10 @@ def test_shipped_follower_flies_paper_3d_with_defaults():
     card = scorecard(rec)
     assert rec.meta["action_type"] == "setpoint"
     assert card["collisions"] == 0 and card["crashes"] == 0
-    # Mellinger flies this at 0.75 cm rms; the residual must not make it worse than 2x that
-    assert card["rms_tracking_error"] < 0.015
+    # measured: 0.84 cm rms (Mellinger 0.76 cm). On a 7 s flight its start transient (max
+    # 2.6 cm at t = 0.6 s, 1.2 cm rms in the first second) outweighs its lower error afterwards
+    # (0.77 cm); over the full 35 s paper-3d it flies 0.54 cm against Mellinger's 0.71 cm.
+    assert card["rms_tracking_error"] < 0.012
     assert card["max_tracking_error"] < 0.125
     meta = DeepSetPolicy.load(CHECKPOINT).meta
     for key in ("command", "seed", "git_revision", "wall_time_s", "timesteps"):
