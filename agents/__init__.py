@@ -1,8 +1,9 @@
 """Follower controllers: `agents.make(name, env, **kw)`.
 
 Built-in names: `pid` and `mellinger` (the reference sent as a setpoint to the Crazyflie's
-onboard firmware PID or Mellinger controller, as Crazyswarm flies it), `ppo` (the shipped
-learned follower). Third parties plug in as `module:Class`
+onboard firmware PID or Mellinger controller, as Crazyswarm flies it), `ppo` (the first shipped
+learned follower), `deepset` (a learned residual on the Mellinger setpoint that sees its
+neighbours). Third parties plug in as `module:Class`
 or through the entry-point group `cdeform_env.controllers`. What a name resolves to must be a
 controller class (a subclass of `VectorController`, or a class with `act` and `reset`
 methods): `os:system` or any other callable is refused before it is called. A controller class
@@ -26,6 +27,7 @@ BUILTIN = {
     "pid": "agents.onboard:FirmwarePID",
     "mellinger": "agents.onboard:Mellinger",
     "ppo": "agents.ppo:PPOFollower",
+    "deepset": "agents.deepset:DeepSetFollower",
 }
 ENTRY_POINT_GROUP = "cdeform_env.controllers"
 
