@@ -11,7 +11,7 @@ import cdeform_env
 from cdeform_env import load_scenario
 from cdeform_env.common.errors import OptionError, ValidationError
 from cdeform_env.flight.drone_models import get_drone_model
-from cdeform_env.flight.env.events import EVENT_KINDS
+from cdeform_env.flight.env.events import EVENT_CODES, EVENT_KINDS
 from cdeform_env.flight.env.vector import BatchedVectorEnv, team_knn, team_nearest
 from cdeform_env.flight.physics import aero
 from cdeform_env.flight.physics.batched import BatchedWorld, team_downwash
@@ -224,6 +224,9 @@ def test_vector_env_auto_resets_teams() -> None:
     assert infos["events"] == [
         {"team": 0, "agent": "cf2", "kind": "crash", "other": None, "t": infos["t"][3]}
     ]
+    # the slot infos carry the ParallelEnv's integer event codes
+    assert infos["event"].dtype.kind == "i"
+    assert infos["event"].tolist() == [0, EVENT_CODES["crash"], 0, 0, 0, 0]
     assert venv.team_steps[0] == 0 and venv.team_steps[1] == k - 40  # team 1 flies on
     assert rew[1] < -5.0  # the crash penalty
     # team 1's second episode repeats its first (nothing random in this profile)

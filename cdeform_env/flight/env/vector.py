@@ -19,8 +19,9 @@ them) and gymnasium's SAME_STEP auto-reset:
   :meth:`step`, ``infos["final_obs"]`` (M, D) holds the last observation of the ended slots
   (mask ``infos["_final_obs"]``) and the returned observation is the new episode's first;
 - ``infos`` are arrays over slots: ``t``, ``tracking_error`` (true, m), ``nearest_distance``,
-  ``event`` (``""`` or the kind that ended the drone), plus ``events`` (a list of
-  ``{team, agent, kind, other, t}``) on steps with events.
+  ``event`` (int codes: 0 while flying, else ``EVENT_CODES[kind]`` of the kind that ended the
+  drone, as the ParallelEnv's infos), plus ``events`` (a list of ``{team, agent, kind, other,
+  t}`` with the names) on steps with events.
 
 Differences from a PettingZoo env per team (documented, not hidden): one random generator
 drives every team (seeded by ``reset(seed)``; same seed, same flights), the wind's shared gust
@@ -46,7 +47,7 @@ from cdeform_env.flight.control.setpoint import FirmwareState
 from cdeform_env.flight.disturbance import Disturbance
 from cdeform_env.flight.drone_models import get_drone_model
 from cdeform_env.flight.env.actions import make_action_mode
-from cdeform_env.flight.env.events import arena_box, detect_events
+from cdeform_env.flight.env.events import EVENT_CODES, NO_EVENT, arena_box, detect_events
 from cdeform_env.flight.env.observation import ObservationBuilder
 from cdeform_env.flight.env.options import EnvOptions
 from cdeform_env.flight.env.reference import PlanCache
@@ -297,13 +298,13 @@ class BatchedVectorEnv(VectorEnv):
         )
         obs = self._observe()
         crashed = None
-        kinds = np.full(m, "", dtype=object)
+        kinds = np.full(m, NO_EVENT, dtype=np.int64)
         events: list[dict[str, Any]] = []
         if ended:
             crashed = np.zeros(m)
             for i, (kind, other) in sorted(ended.items()):
                 crashed[i] = 1.0
-                kinds[i] = kind
+                kinds[i] = EVENT_CODES[kind]
                 team = i // n
                 events.append(
                     {
