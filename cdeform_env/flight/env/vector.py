@@ -261,7 +261,7 @@ class BatchedVectorEnv(VectorEnv):
         self._reset_teams(np.ones(self.n_teams, dtype=bool), full=True)
         self._ready = True
         obs = self._observe()
-        return obs, self._infos(np.full(self.num_envs, "", dtype=object))
+        return obs, self._infos(np.full(self.num_envs, NO_EVENT, dtype=np.int64))
 
     def step(
         self, actions: np.ndarray
