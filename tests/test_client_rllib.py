@@ -41,6 +41,24 @@ def test_wrapper_steps_and_renders() -> None:
     env.close()
 
 
+def test_wrapper_on_the_default_env() -> None:
+    # make_env's defaults (setpoint actions, freeze): RLlib's wrapper steps and renders it
+    env = ParallelPettingZooEnv(
+        cdeform_env.make_env(SHORT, render_mode="rgb_array", render_size=(32, 24))
+    )
+    obs, _ = env.reset(seed=0)
+    hold = {a: np.concatenate([o[9:12], np.zeros(7)]).astype(np.float32) for a, o in obs.items()}
+    obs, rew, term, trunc, infos = env.step(hold)  # ask each drone to stay where it is
+    assert set(obs) == set(env.possible_agents) and term["__all__"] is False
+    assert all(
+        isinstance(v, (int, float, np.number, np.ndarray))
+        for i in infos.values()
+        for v in i.values()
+    )
+    assert env.render().shape == (24, 32, 3)
+    env.close()
+
+
 def test_env_runner_and_one_ppo_iteration() -> None:
     register_env(ENV_NAME, _make)
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)

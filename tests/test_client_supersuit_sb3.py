@@ -32,7 +32,8 @@ class EventCounter(BaseCallback):
 
 
 def _vec_env(**options):
-    env = cdeform_env.make_env(LOW, action_type="velocity", **options)
+    options.setdefault("action_type", "velocity")
+    env = cdeform_env.make_env(LOW, **options)
     return ss.concat_vec_envs_v1(
         ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0, base_class="stable_baselines3"
     )
@@ -61,4 +62,24 @@ def test_supersuit_refuses_remove_as_documented() -> None:
     with pytest.raises(AssertionError, match="varying numbers of active agents|agent death"):
         for _ in range(100):
             venv.step(down)
+    venv.close()
+
+
+def test_sb3_ppo_on_the_default_setpoint_actions() -> None:
+    # make_env's own defaults (setpoint actions, freeze): PPO's first setpoints near the origin
+    # send the drones down, so this also runs through crashed drones
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    env = cdeform_env.make_env(LOW)
+    assert env.options.action_type == "setpoint"
+    venv = ss.concat_vec_envs_v1(
+        ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0, base_class="stable_baselines3"
+    )
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=128, n_epochs=1, device="cpu")
+    counter = EventCounter()
+    model.learn(total_timesteps=512, callback=counter)
+    assert model.num_timesteps >= 512
+    assert counter.events  # drones ended and training went on
+    actions, _ = model.predict(venv.reset(), deterministic=True)
+    assert actions.shape == (8, 10)
     venv.close()
