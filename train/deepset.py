@@ -27,11 +27,19 @@ from typing import Any
 import numpy as np
 
 from agents.deepset_features import NEIGHBOR_DIM, OWN_DIM, flat_dim
-from cdeform_env.common.atomic import atomic_copy, atomic_write_text
+from cdeform_env.common.atomic import atomic_write_text
+from train.common import (
+    EVAL_KEYS,
+    concat_team_vec_env,
+    episode_rewards,
+    evaluate_policy,
+    git_revision,
+    keep_if_better,
+    parse_team_sizes,
+    ship_checkpoint,
+)
 from train.curve import plot_training_curve
-from train.ppo import git_revision
 
-EVAL_KEYS = ("failed_entries", "geomean_rms_tracking_error")
 #: name -> (scenario, overrides, env options): a fast paper-3d, a downwash lattice, unit spread.
 EVAL_SCENARIOS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
     "paper-3d-fast": ("paper-3d", {"duration": 8.0, "hold": 2.0}, {}),
@@ -74,25 +82,12 @@ def make_extractor_class() -> type:
 
 def build_vec_env(team_sizes: Sequence[int], seed: int) -> Any:
     """SuperSuit/SB3 vector env: one DeepSetTrainEnv team per size (one sub-env per drone)."""
-    from supersuit.vector import ConcatVecEnv, MarkovVectorEnv
-    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
-
     from train.deepset_env import DeepSetTrainEnv
 
     def make(i: int) -> Any:
-        def fn() -> Any:
-            env = DeepSetTrainEnv(team_sizes[i], seed=seed * 1000 + i)
-            return MarkovVectorEnv(env, black_death=False)  # ended_agents="end_team"
+        return DeepSetTrainEnv(team_sizes[i], seed=seed * 1000 + i)
 
-        return fn
-
-    first = DeepSetTrainEnv(team_sizes[0])
-    venv = ConcatVecEnv(
-        [make(i) for i in range(len(team_sizes))],
-        first.observation_space("cf1"),
-        first.action_space("cf1"),
-    )
-    return SB3VecEnvWrapper(venv)
+    return concat_team_vec_env(make, len(team_sizes), DeepSetTrainEnv(team_sizes[0]))
 
 
 def export_policy(model: Any, path: Path, meta: dict[str, Any]) -> Path:
@@ -114,32 +109,8 @@ def export_policy(model: Any, path: Path, meta: dict[str, Any]) -> Path:
 
 
 def evaluate_policy_file(path: Path, seed: int = 0) -> dict[str, Any]:
-    """Fly EVAL_SCENARIOS with a policy file: scorecards and the leaderboard's one-controller
-    key."""
-    from cdeform_env.flight.scorecard import scorecard
-    from cdeform_env.leaderboard.ranking import score_key, summarize
-    from cdeform_env.planner.scenario import load_scenario
-    from cdeform_env.runs import fly_scenario
-
-    results: dict[str, Any] = {}
-    for name, (spec, overrides, env_opts) in EVAL_SCENARIOS.items():
-        rec = fly_scenario(
-            load_scenario(spec, **overrides),
-            "deepset",
-            seed=seed,
-            env_options=env_opts,
-            controller_kwargs={"policy_path": path},
-        )
-        results[name] = scorecard(rec)
-    summary = summarize(results)
-    failed_entries, geomean = score_key(summary)
-    return {
-        "scenarios": results,
-        "failed_entries": failed_entries,
-        "failed": summary["failed"],
-        "geomean_rms_tracking_error": summary["geomean_rms_tracking_error"],
-        "key": [failed_entries, geomean],
-    }
+    """Fly EVAL_SCENARIOS with the `deepset` controller on a policy file (train.common)."""
+    return evaluate_policy(path, "deepset", EVAL_SCENARIOS, seed)
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -171,12 +142,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.timesteps <= 0 or args.eval_every <= 0 or args.max_wall <= 0:
         p.error("--timesteps, --eval-every and --max-wall must be positive")
-    try:
-        args.team_sizes = [int(x) for x in args.team_sizes.split(",")]
-    except ValueError:
-        p.error(f"--team-sizes: got {args.team_sizes!r}, expected comma-separated integers")
-    if not all(2 <= n <= 64 for n in args.team_sizes):
-        p.error(f"--team-sizes: got {args.team_sizes}, expected sizes in 2..64")
+    args.team_sizes = parse_team_sizes(p, args.team_sizes, smallest=2)
     return args
 
 
@@ -254,12 +220,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
             }
             cand = export_policy(self.model, out / "last.npz", meta)
             result = evaluate_policy_file(cand, seed=args.seed)
-            buf = self.model.ep_info_buffer
-            per_step = (
-                float(np.sum([e["r"] for e in buf]) / np.sum([e["l"] for e in buf]))
-                if buf
-                else None
-            )
+            _, per_step = episode_rewards(self.model.ep_info_buffer)
             history.append(
                 {
                     "timesteps": int(self.num_timesteps),
@@ -269,9 +230,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                     "eval": result,
                 }
             )
-            if not best or result["key"] < best["key"]:
-                best.clear()
-                best.update(result, timesteps=int(self.num_timesteps))
+            if keep_if_better(best, result, timesteps=int(self.num_timesteps)):
                 export_policy(
                     self.model,
                     out / "best.npz",
@@ -322,27 +281,9 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
 
 def ship_policy(out: Path, summary: dict[str, Any]) -> Path:
     """Install the run's kept policy as agents' deepset checkpoint, with the run's record."""
-    import torch
-
     from agents.deepset import CHECKPOINT, save_policy
 
-    with np.load(out / "best.npz") as data:
-        arrays = {k: data[k] for k in data.files if k != "meta_json"}
-        meta = json.loads(str(data["meta_json"]))
-    meta.pop("format", None)
-    meta["selected_at_timesteps"] = meta.pop("timesteps")
-    meta["selected_at_wall_time_s"] = meta.pop("wall_time_s")
-    meta.update(
-        timesteps=summary["timesteps"],
-        wall_time_s=summary["wall_time_s"],
-        machine=f"{os.cpu_count()}-core CPU, torch {torch.__version__}, 1 torch thread",
-        selection="best periodic scorecard on train.deepset EVAL_SCENARIOS "
-        "(failed scenarios, then geometric-mean rms: leaderboard.ranking.score_key)",
-    )
-    path = save_policy(CHECKPOINT, arrays, meta)
-    atomic_copy(out / "training_curve.png", CHECKPOINT.with_name("deepset_training_curve.png"))
-    atomic_copy(out / "history.json", CHECKPOINT.with_name("deepset_training_history.json"))
-    return path
+    return ship_checkpoint(out, summary, CHECKPOINT, save_policy, "deepset", "train.deepset")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

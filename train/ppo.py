@@ -1,6 +1,6 @@
 """Train the learned follower: one PPO policy shared by all drones (PettingZoo->SuperSuit->SB3).
 
-~470 lines: one run's pieces share its state (options, vector env, model, evaluation history,
+~420 lines: one run's pieces share its state (options, vector env, model, evaluation history,
 kept policy): the command line, the SB3 set-up and resume, the periodic scorecard evaluation,
 the numpy export and shipping.
 
@@ -37,9 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import shlex
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -51,10 +49,18 @@ import numpy as np
 from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import atomic_copy, atomic_path
 from cdeform_env.common.errors import UsageError
+from train.common import (
+    EVAL_KEYS,
+    concat_team_vec_env,
+    episode_rewards,
+    evaluate_policy,
+    git_revision,
+    keep_if_better,
+    parse_team_sizes,
+    ship_checkpoint,
+)
 from train.curve import plot_training_curve
 
-#: What each periodic evaluation logs (TensorBoard eval/*, the kept policy's meta, summary.json).
-EVAL_KEYS = ("failed_entries", "geomean_rms_tracking_error")
 #: The SB3 files of a run (saved at every evaluation; --resume reads them).
 MODEL_FILE, VECNORM_FILE = "model.zip", "vecnormalize.pkl"
 #: What the trainer imports; without one of them it names the extra to install.
@@ -80,21 +86,6 @@ def require_train_extra() -> None:
             ) from None
 
 
-def git_revision() -> str:
-    """The current git commit (with -dirty when the tree has changes), or 'unknown'."""
-    root = Path(__file__).resolve().parents[1]
-    try:
-        rev = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, timeout=10
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return (rev or "unknown") + ("-dirty" if dirty else "")
-
-
 def build_vec_env(
     n_copies: int,
     team_sizes: Sequence[int],
@@ -103,30 +94,17 @@ def build_vec_env(
     max_duration: float = 20.0,
 ) -> Any:
     """SuperSuit/SB3 vector env over n_copies RandomDeformationEnv teams (one sub-env per drone)."""
-    from supersuit.vector import ConcatVecEnv, MarkovVectorEnv
-    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
-
     from train.randomized import RandomDeformationEnv
 
     def make(i: int) -> Any:
-        def fn() -> Any:
-            env = RandomDeformationEnv(
-                team_sizes[i % len(team_sizes)],
-                seed=seed * 1000 + i,
-                scenarios=scenarios,
-                max_duration=max_duration,
-            )
-            return MarkovVectorEnv(env, black_death=False)  # ended_agents="end_team"
+        return RandomDeformationEnv(
+            team_sizes[i % len(team_sizes)],
+            seed=seed * 1000 + i,
+            scenarios=scenarios,
+            max_duration=max_duration,
+        )
 
-        return fn
-
-    first = RandomDeformationEnv(team_sizes[0])
-    venv = ConcatVecEnv(
-        [make(i) for i in range(n_copies)],
-        first.observation_space("cf1"),
-        first.action_space("cf1"),
-    )
-    return SB3VecEnvWrapper(venv)
+    return concat_team_vec_env(make, n_copies, RandomDeformationEnv(team_sizes[0]))
 
 
 def export_policy(model: Any, vecnorm: Any, path: Path, meta: dict[str, Any]) -> Path:
@@ -153,36 +131,8 @@ def export_policy(model: Any, vecnorm: Any, path: Path, meta: dict[str, Any]) ->
 
 
 def evaluate_policy_file(path: Path, seed: int = 0) -> dict[str, Any]:
-    """Fly the evaluation scenarios with a policy file; scorecard per scenario and a sort key.
-
-    The key is the one-controller part of the leaderboard's ranking rule
-    (cdeform_env.leaderboard.ranking.score_key): failed scenarios, then the geometric mean of
-    the rms tracking errors (lower is better).
-    """
-    from cdeform_env.flight.scorecard import scorecard
-    from cdeform_env.leaderboard.ranking import score_key, summarize
-    from cdeform_env.planner.scenario import load_scenario
-    from cdeform_env.runs import fly_scenario
-
-    results: dict[str, Any] = {}
-    for name, (spec, overrides, env_opts) in EVAL_SCENARIOS.items():
-        rec = fly_scenario(
-            load_scenario(spec, **overrides),
-            "ppo",
-            seed=seed,
-            env_options=env_opts,
-            controller_kwargs={"policy_path": path},
-        )
-        results[name] = scorecard(rec)
-    summary = summarize(results)
-    failed_entries, geomean_rms = score_key(summary)
-    return {
-        "scenarios": results,
-        "failed_entries": failed_entries,
-        "failed": summary["failed"],
-        "geomean_rms_tracking_error": summary["geomean_rms_tracking_error"],
-        "key": [failed_entries, geomean_rms],
-    }
+    """Fly EVAL_SCENARIOS with the `ppo` controller on a policy file (train.common)."""
+    return evaluate_policy(path, "ppo", EVAL_SCENARIOS, seed)
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -248,12 +198,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
             args.out = args.resume
     if args.timesteps <= 0 or args.n_copies <= 0 or args.eval_every <= 0:
         p.error("--timesteps, --n-copies and --eval-every must be positive")
-    try:
-        args.team_sizes = [int(x) for x in args.team_sizes.split(",")]
-    except ValueError:
-        p.error(f"--team-sizes: got {args.team_sizes!r}, expected comma-separated integers")
-    if not all(1 <= n <= 64 for n in args.team_sizes):
-        p.error(f"--team-sizes: got {args.team_sizes}, expected sizes in 1..64")
+    args.team_sizes = parse_team_sizes(p, args.team_sizes)
     return args
 
 
@@ -352,13 +297,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
             cand = export_policy(self.model, venv, out / "last.npz", meta)
             save_sb3(self.model, venv, out)
             result = evaluate_policy_file(cand, seed=args.seed)
-            buf = self.model.ep_info_buffer
-            rew = float(np.mean([e["r"] for e in buf])) if buf else None
-            per_step = (
-                float(np.sum([e["r"] for e in buf]) / np.sum([e["l"] for e in buf]))
-                if buf
-                else None
-            )
+            rew, per_step = episode_rewards(self.model.ep_info_buffer)
             history.append(
                 {
                     "timesteps": int(self.num_timesteps),
@@ -371,8 +310,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
             for key in EVAL_KEYS:
                 if result[key] is not None:
                     self.logger.record(f"eval/{key}", result[key])
-            if not best or result["key"] < best["key"]:
-                best.update(result, timesteps=int(self.num_timesteps))
+            if keep_if_better(best, result, timesteps=int(self.num_timesteps)):
                 export_policy(
                     self.model,
                     venv,
@@ -451,33 +389,13 @@ def _resumed_history(resume: Path, out: Path) -> tuple[list[dict[str, Any]], dic
 
 
 def ship_policy(out: Path, summary: dict[str, Any]) -> Path:
-    """Install the run's kept policy as agents' checkpoint, with the whole run's record.
-
-    The kept policy's own `timesteps`/`wall_time_s` (when it was exported) become
-    `selected_at_*`; the run's totals take their place. Curve and history are copied beside it.
-    """
-    import torch
-
+    """Install the run's kept policy as the `ppo` checkpoint, with the whole run's record
+    (train.common.ship_checkpoint; ``features`` and ``format`` are save_policy's own)."""
     from agents.ppo import CHECKPOINT, save_policy
 
-    with np.load(out / "best.npz") as data:
-        arrays = {k: data[k] for k in data.files if k != "meta_json"}
-        meta = json.loads(str(data["meta_json"]))
-    for key in ("format", "features"):  # save_policy writes the current ones
-        meta.pop(key, None)
-    meta["selected_at_timesteps"] = meta.pop("timesteps")
-    meta["selected_at_wall_time_s"] = meta.pop("wall_time_s")
-    meta.update(
-        timesteps=summary["timesteps"],
-        wall_time_s=summary["wall_time_s"],
-        machine=f"{os.cpu_count()}-core CPU, torch {torch.__version__}, 1 torch thread",
-        selection="best periodic scorecard on train.ppo EVAL_SCENARIOS "
-        "(failed scenarios, then geometric-mean rms: leaderboard.ranking.score_key)",
+    return ship_checkpoint(
+        out, summary, CHECKPOINT, save_policy, "ppo", "train.ppo", drop=("format", "features")
     )
-    path = save_policy(CHECKPOINT, arrays, meta)
-    atomic_copy(out / "training_curve.png", CHECKPOINT.with_name("ppo_training_curve.png"))
-    atomic_copy(out / "history.json", CHECKPOINT.with_name("ppo_training_history.json"))
-    return path
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -35,8 +35,9 @@ from gymnasium import spaces
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
 from agents.ppo_features import FEATURE_DIM, FEATURES
+from train.common import EVAL_KEYS, git_revision, keep_if_better, parse_team_sizes
 from train.curve import plot_training_curve
-from train.ppo import EVAL_KEYS, EVAL_SCENARIOS, evaluate_policy_file, git_revision, ship_policy
+from train.ppo import EVAL_SCENARIOS, evaluate_policy_file, ship_policy
 from train.randomized import RandomDeformationEnv
 
 ENV_NAME = "cdeform_random_deformation"
@@ -269,12 +270,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
             p.error(f"--{name.replace('_', '-')}: got {getattr(args, name)}, expected > 0")
     if args.num_env_runners < 0:
         p.error(f"--num-env-runners: got {args.num_env_runners}, expected >= 0")
-    try:
-        args.team_sizes = [int(x) for x in args.team_sizes.split(",")]
-    except ValueError:
-        p.error(f"--team-sizes: got {args.team_sizes!r}, expected comma-separated integers")
-    if not args.team_sizes or not all(1 <= n <= 64 for n in args.team_sizes):
-        p.error(f"--team-sizes: got {args.team_sizes}, expected sizes in 1..64")
+    args.team_sizes = parse_team_sizes(p, args.team_sizes)
     return args
 
 
@@ -345,8 +341,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                 for key in EVAL_KEYS:
                     if ev[key] is not None:
                         writer.add_scalar(f"eval/{key}", ev[key], steps)
-                if not best or ev["key"] < best["key"]:
-                    best.update(ev, iterations=it, timesteps=steps)
+                if keep_if_better(best, ev, iterations=it, timesteps=steps):
                     export_module(
                         algo.get_module(MODULE_ID),
                         out / "best.npz",
