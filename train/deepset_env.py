@@ -11,7 +11,6 @@ agents.deepset_features vectors; an action is the residual in [-1, 1]^6.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -22,7 +21,7 @@ from agents.deepset_features import ACTION_DIM, FeatureState, flat_dim, residual
 from cdeform_env.flight.env import make_env
 from cdeform_env.flight.wind import wind_option
 from cdeform_env.planner.scenario import Scenario, grid_scenario, load_scenario, scenario_from_dict
-from train.randomized import random_scenario
+from train.randomized import add_wide_kernel, random_scenario
 
 __all__ = ["DeepSetTrainEnv", "lattice_scenario", "sample_scenario", "train_env_options"]
 
@@ -175,10 +174,7 @@ class DeepSetTrainEnv(ParallelEnv):
             {a: sp[i] for i, a in enumerate(names) if a in live}
         )
         self.agents = list(self._env.agents)
-        for agent, inf in info.items():
-            err = inf.get("tracking_error")
-            if err is not None:
-                rew[agent] = float(rew[agent]) + WIDE_WEIGHT * math.exp(-float(err) / WIDE_SCALE)
+        add_wide_kernel(rew, info, WIDE_SCALE, WIDE_WEIGHT)
         return self._wrap(obs), rew, term, trunc, info
 
     def close(self) -> None:

@@ -34,6 +34,19 @@ TRAIN_REWARD = {
 WIDE_SCALE, WIDE_WEIGHT = 0.5, 0.5
 
 
+def add_wide_kernel(
+    rew: dict[str, Any],
+    infos: dict[str, dict[str, Any]],
+    scale: float = WIDE_SCALE,
+    weight: float = WIDE_WEIGHT,
+) -> None:
+    """Add weight * exp(-tracking_error / scale) to each reward whose info has an error."""
+    for agent, inf in infos.items():
+        err = inf.get("tracking_error")
+        if err is not None:
+            rew[agent] = float(rew[agent]) + weight * math.exp(-float(err) / scale)
+
+
 def random_scenario(rng: np.random.Generator, n: int, *, max_duration: float = 20.0) -> Scenario:
     """A random safe deformation of n drones (validated like any scenario)."""
     strains = rng.uniform(0.65, 1.4, 3)
@@ -166,10 +179,7 @@ class RandomDeformationEnv(ParallelEnv):
             {a: act for a, act in actions.items() if a in live}
         )
         self.agents = list(self._env.agents)
-        for agent, inf in info.items():
-            err = inf.get("tracking_error")
-            if err is not None:
-                rew[agent] = float(rew[agent]) + WIDE_WEIGHT * math.exp(-float(err) / WIDE_SCALE)
+        add_wide_kernel(rew, info)
         return self._wrap(obs), rew, term, trunc, info
 
     def close(self) -> None:
