@@ -3,7 +3,8 @@
 Flying a policy file on evaluation scenarios and scoring it by the leaderboard's one-controller
 key, keeping the best evaluation, the reward statistics of SB3's episode buffer, shipping a kept
 policy into agents/checkpoints with the run's record, the SuperSuit vector env over env copies,
-the --team-sizes option and the git revision stamped into every exported policy. Training
+the --team-sizes option and the run record (command, seed, git revision) that every exported
+policy starts with. Training
 libraries (torch, SB3, SuperSuit) are imported inside the functions that need them.
 """
 
@@ -12,8 +13,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import subprocess
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +42,19 @@ def git_revision() -> str:
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return (rev or "unknown") + ("-dirty" if dirty else "")
+
+
+def run_meta(
+    module: str, argv: Sequence[str], seed: int, team_sizes: Sequence[int]
+) -> dict[str, Any]:
+    """The record every exported policy of a run starts with: the command that reproduces it
+    (``python -m <module> <argv>``), seed, git revision and team sizes."""
+    return {
+        "command": f"python -m {module} " + " ".join(shlex.quote(a) for a in argv),
+        "seed": seed,
+        "git_revision": git_revision(),
+        "team_sizes": team_sizes,
+    }
 
 
 def parse_team_sizes(parser: argparse.ArgumentParser, text: str, smallest: int = 1) -> list[int]:

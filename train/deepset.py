@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shlex
 import sys
 import time
 from collections.abc import Sequence
@@ -33,9 +32,9 @@ from train.common import (
     concat_team_vec_env,
     episode_rewards,
     evaluate_policy,
-    git_revision,
     keep_if_better,
     parse_team_sizes,
+    run_meta,
     ship_checkpoint,
 )
 from train.curve import plot_training_curve
@@ -188,12 +187,8 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         },
         verbose=0,
     )
-    command = "python -m train.deepset " + " ".join(shlex.quote(a) for a in argv)
     base_meta = {
-        "command": command,
-        "seed": args.seed,
-        "git_revision": git_revision(),
-        "team_sizes": args.team_sizes,
+        **run_meta("train.deepset", argv, args.seed, args.team_sizes),
         "k_neighbors_trained": K_NEIGHBORS,
         "sb3": __import__("stable_baselines3").__version__,
     }
@@ -265,7 +260,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         title="deepset follower training (PPO, residual on the Mellinger setpoint)",
     )
     summary = {
-        "command": command,
+        "command": base_meta["command"],
         "wall_time_s": round(wall, 1),
         "timesteps": int(model.num_timesteps),
         "load_1min_at_end": os.getloadavg()[0],

@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shlex
 import sys
 import time
 from collections.abc import Sequence
@@ -54,9 +53,9 @@ from train.common import (
     concat_team_vec_env,
     episode_rewards,
     evaluate_policy,
-    git_revision,
     keep_if_better,
     parse_team_sizes,
+    run_meta,
     ship_checkpoint,
 )
 from train.curve import plot_training_curve
@@ -258,12 +257,8 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
             policy_kwargs={"net_arch": [64, 64], "log_std_init": args.log_std_init},
             **ppo_kwargs,
         )
-    command = "python -m train.ppo " + " ".join(shlex.quote(a) for a in argv)
     base_meta = {
-        "command": command,
-        "seed": args.seed,
-        "git_revision": git_revision(),
-        "team_sizes": args.team_sizes,
+        **run_meta("train.ppo", argv, args.seed, args.team_sizes),
         "n_copies": args.n_copies,
         "backend": args.backend,
         "scenarios": scenarios or "random deformations",
@@ -342,7 +337,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     wall = time.time() - start
     plot_training_curve(history, out / "training_curve.png", EVAL_SCENARIOS, best.get("timesteps"))
     summary = {
-        "command": command,
+        "command": base_meta["command"],
         "wall_time_s": round(wall, 1),
         "timesteps": model.num_timesteps,
         "best": {k: best[k] for k in ("timesteps", *EVAL_KEYS)},

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shlex
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -35,7 +34,7 @@ from gymnasium import spaces
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
 from agents.ppo_features import FEATURE_DIM, FEATURES
-from train.common import EVAL_KEYS, git_revision, keep_if_better, parse_team_sizes
+from train.common import EVAL_KEYS, keep_if_better, parse_team_sizes, run_meta
 from train.curve import plot_training_curve
 from train.ppo import EVAL_SCENARIOS, evaluate_policy_file, ship_policy
 from train.randomized import RandomDeformationEnv
@@ -295,12 +294,8 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                 include_dashboard=False,
                 **init,
             )
-    command = "python -m train.rllib " + " ".join(shlex.quote(a) for a in argv)
     base_meta = {
-        "command": command,
-        "seed": args.seed,
-        "git_revision": git_revision(),
-        "team_sizes": args.team_sizes,
+        **run_meta("train.rllib", argv, args.seed, args.team_sizes),
         "num_env_runners": args.num_env_runners,
         "scenarios": "random deformations",
         "ray": ray.__version__,
@@ -365,7 +360,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
         history, out / "training_curve.png", EVAL_SCENARIOS, best.get("timesteps"), "RLlib PPO"
     )
     summary = {
-        "command": command,
+        "command": base_meta["command"],
         "wall_time_s": round(time.time() - start, 1),
         "iterations": args.iterations,
         "timesteps": steps,
