@@ -15,7 +15,6 @@ flown on EVAL_SCENARIOS and the best by the leaderboard's one-controller key is 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from agents.deepset_features import NEIGHBOR_DIM, OWN_DIM, flat_dim
+from cdeform_env.common import strict_json
 from cdeform_env.common.atomic import atomic_write_text
 from train.common import (
     EVAL_KEYS,
@@ -231,7 +231,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                     out / "best.npz",
                     {**meta, "eval": {k: result[k] for k in EVAL_KEYS}},
                 )
-            atomic_write_text(out / "history.json", json.dumps(history, indent=1))
+            atomic_write_text(out / "history.json", strict_json.dumps(history, indent=1))
             per = " ".join(
                 f"{n} {100 * s['rms_tracking_error']:.2f}" for n, s in result["scenarios"].items()
             )
@@ -270,7 +270,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     }
     if args.ship:
         summary["shipped"] = str(ship_policy(out, summary))
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
+    atomic_write_text(out / "summary.json", strict_json.dumps(summary, indent=2))
     return summary
 
 
@@ -285,7 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `python -m train.deepset`."""
     argv = list(sys.argv[1:] if argv is None else argv)
     summary = train(parse_args(argv), argv)
-    print(json.dumps(summary, indent=2))
+    print(strict_json.dumps(summary, indent=2))
     print(f"flat features per drone: {flat_dim(3)}")
     return 0
 

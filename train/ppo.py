@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from cdeform_env.common import strict_json
-from cdeform_env.common.atomic import atomic_copy, atomic_path
+from cdeform_env.common.atomic import atomic_copy, atomic_path, atomic_write_text
 from cdeform_env.common.errors import UsageError
 from train.common import (
     EVAL_KEYS,
@@ -315,7 +315,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                         "eval": {k: result[k] for k in EVAL_KEYS},
                     },
                 )
-            (out / "history.json").write_text(strict_json.dumps(history, indent=1))
+            atomic_write_text(out / "history.json", strict_json.dumps(history, indent=1))
             gm = result["geomean_rms_tracking_error"]
             print(
                 f"[eval] {self.num_timesteps} steps, {meta['wall_time_s']:.0f} s: "
@@ -348,7 +348,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     }
     if args.ship:
         summary["shipped"] = str(ship_policy(out, summary))
-    (out / "summary.json").write_text(strict_json.dumps(summary, indent=2))
+    atomic_write_text(out / "summary.json", strict_json.dumps(summary, indent=2))
     return summary
 
 

@@ -22,7 +22,6 @@ which pins gymnasium 1.2.2 (docs/ray.md).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -34,6 +33,8 @@ from gymnasium import spaces
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
 from agents.ppo_features import FEATURE_DIM, FEATURES
+from cdeform_env.common import strict_json
+from cdeform_env.common.atomic import atomic_write_text
 from train.common import EVAL_KEYS, keep_if_better, parse_team_sizes, run_meta
 from train.curve import plot_training_curve
 from train.ppo import EVAL_SCENARIOS, evaluate_policy_file, ship_policy
@@ -342,7 +343,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
                         out / "best.npz",
                         {**meta, "eval": {k: ev[k] for k in EVAL_KEYS}},
                     )
-                (out / "history.json").write_text(json.dumps(history, indent=1))
+                atomic_write_text(out / "history.json", strict_json.dumps(history, indent=1))
                 gm = ev["geomean_rms_tracking_error"]
                 print(
                     f"[eval] iteration {it}, {steps} env steps, {meta['wall_time_s']:.0f} s: "
@@ -373,7 +374,7 @@ def train(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
     }
     if args.ship:
         summary["shipped"] = str(ship_policy(out, summary))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    atomic_write_text(out / "summary.json", strict_json.dumps(summary, indent=2))
     return summary
 
 
@@ -381,7 +382,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `python -m train.rllib` and `cdeform train --engine rllib`."""
     argv = list(sys.argv[1:] if argv is None else argv)
     summary = train(parse_args(argv), argv)
-    print(json.dumps(summary, indent=2))
+    print(strict_json.dumps(summary, indent=2))
     return 0
 
 
