@@ -30,9 +30,7 @@ from agents.deepset_features import (
     residual_setpoints,
     split_flat,
 )
-from agents.policy_file import MAX_HIDDEN, MAX_LAYERS, read_policy_npz
-from cdeform_env.common import strict_json
-from cdeform_env.common.atomic import atomic_path
+from agents.policy_file import MAX_HIDDEN, MAX_LAYERS, read_policy_npz, write_policy_npz
 from cdeform_env.common.errors import PolicyFileError, excerpt
 
 CHECKPOINT = Path(__file__).parent / "checkpoints" / "deepset_follower.npz"
@@ -154,16 +152,8 @@ class DeepSetPolicy:
 def save_policy(
     path: str | Path, arrays: dict[str, NDArray[np.floating]], meta: dict[str, Any]
 ) -> Path:
-    """Write a policy file atomically (temp file + rename): never a half-written checkpoint."""
-    path = Path(path)
-    meta = {"format": FORMAT, **layout_meta(), **meta}
-    with atomic_path(path, ".npz") as tmp:  # numpy would append .npz to any other suffix
-        np.savez_compressed(
-            tmp,
-            meta_json=np.array(strict_json.dumps(meta)),
-            **{k: np.asarray(v, dtype=np.float32) for k, v in arrays.items()},
-        )
-    return path
+    """Write a policy file atomically with this follower's format and layout in its metadata."""
+    return write_policy_npz(path, arrays, {"format": FORMAT, **layout_meta(), **meta})
 
 
 class DeepSetFollower(VectorController):

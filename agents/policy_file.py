@@ -7,7 +7,8 @@ one), reads only the members the caller names, checks each member's declared siz
 :func:`check_mlp_layout` then checks every shape against the declared layout (input size,
 hidden layers chained, output size) and every value's finiteness, so a bad file fails at load
 time, not at the first ``act()``. Every error is a PolicyFileError naming the file and the
-field (member) and carrying ``field``.
+field (member) and carrying ``field``. :func:`write_policy_npz` is their writer: float32 arrays
+plus the metadata as strict JSON, written atomically.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ import numpy as np
 from numpy.lib import format as npy_format
 from numpy.typing import NDArray
 
+from cdeform_env.common import strict_json
+from cdeform_env.common.atomic import atomic_path
 from cdeform_env.common.errors import PolicyFileError
 
 __all__ = [
@@ -34,6 +37,7 @@ __all__ = [
     "META_MEMBER",
     "check_mlp_layout",
     "read_policy_npz",
+    "write_policy_npz",
 ]
 
 #: Largest member read (bytes): the shipped policy's biggest array is 16 kB.
@@ -80,6 +84,20 @@ def _read_member(zf: zipfile.ZipFile, path: Path, name: str) -> np.ndarray:
     if len(data) != nbytes:
         raise _fail(path, name, f"{len(data)} bytes of data, its header declares {nbytes}")
     return np.frombuffer(data, dtype=dtype).reshape(shape, order="F" if fortran else "C")
+
+
+def write_policy_npz(
+    path: str | Path, arrays: dict[str, NDArray[np.floating]], meta: dict[str, Any]
+) -> Path:
+    """Write a policy file atomically (temp file + rename): never a half-written checkpoint."""
+    path = Path(path)
+    with atomic_path(path, ".npz") as tmp:  # numpy would append .npz to any other suffix
+        np.savez_compressed(
+            tmp,
+            **{META_MEMBER: np.array(strict_json.dumps(meta))},
+            **{k: np.asarray(v, dtype=np.float32) for k, v in arrays.items()},
+        )
+    return path
 
 
 def read_policy_npz(

@@ -20,11 +20,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.base import FloatArray, VectorController
-from agents.policy_file import check_mlp_layout, read_policy_npz
+from agents.policy_file import check_mlp_layout, read_policy_npz, write_policy_npz
 from agents.ppo_features import FEATURE_DIM, FEATURES, features
 from agents.setpoint_adapter import VelocityToSetpoint
-from cdeform_env.common import strict_json
-from cdeform_env.common.atomic import atomic_path
 from cdeform_env.common.errors import PolicyFileError, excerpt
 
 CHECKPOINT = Path(__file__).parent / "checkpoints" / "ppo_follower.npz"
@@ -110,16 +108,10 @@ class NumpyPolicy:
 def save_policy(
     path: str | Path, arrays: dict[str, NDArray[np.floating]], meta: dict[str, Any]
 ) -> Path:
-    """Write a policy file atomically (temp file + rename): never a half-written checkpoint."""
-    path = Path(path)
-    meta = {"format": FORMAT, "features": [list(f) for f in FEATURES], **meta}
-    with atomic_path(path, ".npz") as tmp:  # numpy would append .npz to any other suffix
-        np.savez_compressed(
-            tmp,
-            meta_json=np.array(strict_json.dumps(meta)),
-            **{k: np.asarray(v, dtype=np.float32) for k, v in arrays.items()},
-        )
-    return path
+    """Write a policy file atomically with this follower's format and layout in its metadata."""
+    return write_policy_npz(
+        path, arrays, {"format": FORMAT, "features": [list(f) for f in FEATURES], **meta}
+    )
 
 
 class PPOFollower(VectorController):
