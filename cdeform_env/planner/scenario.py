@@ -147,6 +147,22 @@ class FinalShape(BaseModel):
         return strain_matrix(angles, strains)
 
 
+def _check_duration(v: float) -> float:
+    """A manoeuvre's (or a keyframe segment's) duration: finite, in [MIN_DURATION, MAX_TIME] s."""
+    if not (math.isfinite(v) and MIN_DURATION <= v <= MAX_TIME):
+        raise ScenarioError(
+            "duration", v, f"a positive number of seconds in [{MIN_DURATION:g}, {MAX_TIME:g}]"
+        )
+    return v
+
+
+def _check_time(v: float, field: str) -> float:
+    """A start time or hold: finite, in [0, MAX_TIME] s."""
+    if not (math.isfinite(v) and 0 <= v <= MAX_TIME):
+        raise ScenarioError(field, v, f"a finite number >= 0 and <= {MAX_TIME:g} (s)")
+    return v
+
+
 class Keyframe(FinalShape):
     """One keyframe: a shape (as ``final``), the rigid rotation and translation reached with it,
     the time its segment takes from the previous keyframe and the time it is held (s)."""
@@ -164,18 +180,12 @@ class Keyframe(FinalShape):
     @field_validator("duration")
     @classmethod
     def _positive_duration(cls, v: float) -> float:
-        if not (math.isfinite(v) and MIN_DURATION <= v <= MAX_TIME):
-            raise ScenarioError(
-                "duration", v, f"a positive number of seconds in [{MIN_DURATION:g}, {MAX_TIME:g}]"
-            )
-        return v
+        return _check_duration(v)
 
     @field_validator("hold")
     @classmethod
     def _hold(cls, v: float) -> float:
-        if not (math.isfinite(v) and 0 <= v <= MAX_TIME):
-            raise ScenarioError("hold", v, f"a finite number >= 0 and <= {MAX_TIME:g} (s)")
-        return v
+        return _check_time(v, "hold")
 
 
 def validate_strain_matrix(value: Any, field: str = "E") -> np.ndarray:
@@ -329,18 +339,12 @@ class Scenario(BaseModel):
     @field_validator("duration")
     @classmethod
     def _positive_duration(cls, v: float) -> float:
-        if not (math.isfinite(v) and MIN_DURATION <= v <= MAX_TIME):
-            raise ScenarioError(
-                "duration", v, f"a positive number of seconds in [{MIN_DURATION:g}, {MAX_TIME:g}]"
-            )
-        return v
+        return _check_duration(v)
 
     @field_validator("hold", "t0")
     @classmethod
     def _non_negative(cls, v: float, info: Any) -> float:
-        if not (math.isfinite(v) and 0 <= v <= MAX_TIME):
-            raise ScenarioError(info.field_name, v, f"a number >= 0 and <= {MAX_TIME:g} (s)")
-        return v
+        return _check_time(v, info.field_name)
 
     @field_validator("delta", "radius")
     @classmethod
